@@ -28,6 +28,7 @@ import sys
 import time
 from pathlib import Path
 
+from bench import perf
 from bench.errors import BenchError
 from bench.runner import WARMUP_S
 from bench.link import DEFAULT_BAUD, open_link
@@ -251,6 +252,7 @@ def build_parser() -> argparse.ArgumentParser:
     boot.set_defaults(func=cmd_boot)
     _add_view_parser(sub)
     _add_replay_parser(sub)
+    perf.add_parser(sub)
     return parser
 
 

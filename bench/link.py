@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import os
+import select
 from abc import ABC, abstractmethod
 from pathlib import Path
 
@@ -67,20 +68,42 @@ class SerialLink(Link):
             self._port = serial.serial_for_url(url, baudrate=baud, timeout=0, **exclusive)
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(_explain_open_failure(url, exc)) from exc
+        self._fd = _file_descriptor(self._port)
 
     def read(self, max_bytes: int = 4096, timeout_s: float = 0.0) -> bytes:
         try:
-            waiting = self._port.in_waiting
-            if waiting == 0 and timeout_s > 0:
-                self._port.timeout = timeout_s
-                first = self._port.read(1)
-                self._port.timeout = 0
-                if not first:
-                    return b""
-                return first + self._port.read(min(self._port.in_waiting, max_bytes - 1))
-            return self._port.read(min(waiting, max_bytes))
+            if self._fd is not None:
+                return self._read_fd(max_bytes, timeout_s)
+            return self._read_pyserial(max_bytes, timeout_s)
         except (serial.SerialException, OSError) as exc:
             raise LinkError(f"reading from {self.name} failed: {exc} (device unplugged or firmware gone?)") from exc
+
+    def _read_fd(self, max_bytes: int, timeout_s: float) -> bytes:
+        """A device's file descriptor: one select and one read, the port's settings untouched.
+        (pyserial's timed read re-applies every termios setting on each timeout change: on a
+        pty that was 200 us of a 10 ms lockstep step.)"""
+        ready, _, _ = select.select([self._fd], [], [], timeout_s)
+        if not ready:
+            return b""
+        try:
+            data = os.read(self._fd, max_bytes)
+        except BlockingIOError:
+            return b""
+        if not data:
+            raise OSError("end of file (the other side closed the device)")
+        return data
+
+    def _read_pyserial(self, max_bytes: int, timeout_s: float) -> bytes:
+        """A pyserial URL without a file descriptor (loop://, socket://...)."""
+        waiting = self._port.in_waiting
+        if waiting == 0 and timeout_s > 0:
+            self._port.timeout = timeout_s
+            first = self._port.read(1)
+            self._port.timeout = 0
+            if not first:
+                return b""
+            return first + self._port.read(min(self._port.in_waiting, max_bytes - 1))
+        return self._port.read(min(waiting, max_bytes))
 
     def write(self, data: bytes) -> None:
         try:
@@ -89,11 +112,20 @@ class SerialLink(Link):
             raise LinkError(f"writing to {self.name} failed: {exc} (device unplugged or firmware gone?)") from exc
 
     def close(self) -> None:
+        self._fd = None
         if self._port is not None:
             try:
                 self._port.close()
             finally:
                 self._port = None
+
+
+def _file_descriptor(port) -> int | None:
+    """The open device's descriptor (a POSIX serial port or pty), None for URL transports."""
+    try:
+        return port.fileno()
+    except (AttributeError, serial.SerialException, OSError, ValueError):
+        return None
 
 
 def _is_device_path(target: str) -> bool:

@@ -44,7 +44,7 @@ class Ride:
     scenario: Scenario
 
 
-def _plant_for(spec: RideSpec, scenario: Scenario):
+def plant_for(spec: RideSpec, scenario: Scenario):
     import plant
 
     try:
@@ -73,7 +73,7 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
     duration_s = spec.duration_s if spec.duration_s is not None else (scenario.duration_s or DEFAULT_DURATION_S)
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise RideError(f"duration {duration_s} s: give a positive number of seconds")
-    model = _plant_for(spec, scenario)     # before booting: building it takes time
+    model = plant_for(spec, scenario)     # before booting: building it takes time
     recorder = Recorder(spec.record) if spec.record else None
     try:
         with open_link(spec.target, baud=spec.baud, firmware=spec.firmware) as link:

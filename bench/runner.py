@@ -136,29 +136,30 @@ def _check_reboot(mav: Mav, msg, n: int, time_us: int) -> None:
                         f"HEARTBEAT system_status {msg.system_status}, base_mode {msg.base_mode:#04x}")
 
 
-def step_replies(mav: Mav, n: int, time_us: int, timeout_s: float, telemetry: list):
-    """The BALANCE_ACTUATOR and BALANCE_STATE answering the sample of step n, stamped time_us.
-
-    Any other frame goes to telemetry; a reboot or HIL exit, or silence past timeout_s,
-    is a RideError naming the step and what came instead."""
-    actuator = None
-    received: list[str] = []
-    deadline = time.monotonic() + timeout_s
+def await_reply(mav: Mav, kind: str, n: int, time_us: int, timeout_s: float, started: float,
+                telemetry: list, received: list[str]):
+    """The next `kind` frame stamped time_us (the reply to step n's sample), within timeout_s
+    of the monotonic time started. Other frames go to telemetry (their names to received); a reboot or HIL exit,
+    or silence past the deadline, is a RideError naming the step and what came instead."""
     while True:
-        msg = mav.recv(max(0.0, deadline - time.monotonic()))
+        msg = mav.recv(max(0.0, started + timeout_s - time.monotonic()))
         if msg is None:
-            raise RideError(f"no {'BALANCE_STATE' if actuator else 'BALANCE_ACTUATOR'} for step {n} "
-                            f"(t = {time_us / 1e6:.2f} s) within {timeout_s:.1f} s; received "
-                            f"since the sample: {', '.join(received) or 'nothing'}")
-        kind = msg.get_type()
-        received.append(kind)
+            raise RideError(f"no {kind} for step {n} (t = {time_us / 1e6:.2f} s) within {timeout_s:.1f} s; "
+                            f"received since the sample: {', '.join(received) or 'nothing'}")
+        received.append(msg.get_type())
         _check_reboot(mav, msg, n, time_us)
-        if kind == "BALANCE_ACTUATOR" and msg.time_usec == time_us:
-            actuator = msg
-        elif kind == "BALANCE_STATE" and msg.time_usec == time_us and actuator is not None:
-            return actuator, msg
-        else:
-            telemetry.append(msg)
+        if msg.get_type() == kind and msg.time_usec == time_us:
+            return msg
+        telemetry.append(msg)
+
+
+def step_replies(mav: Mav, n: int, time_us: int, timeout_s: float, telemetry: list):
+    """The BALANCE_ACTUATOR and then the BALANCE_STATE answering the sample of step n, stamped
+    time_us, within timeout_s; see await_reply."""
+    started = time.monotonic()
+    received: list[str] = []
+    actuator = await_reply(mav, "BALANCE_ACTUATOR", n, time_us, timeout_s, started, telemetry, received)
+    return actuator, await_reply(mav, "BALANCE_STATE", n, time_us, timeout_s, started, telemetry, received)
 
 
 class LockstepRunner:
@@ -201,9 +202,14 @@ class LockstepRunner:
                 sink("tx", frame)
         self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
                               (sample.gyro_x, sample.gyro_y, sample.gyro_z))
-        actuator, state = step_replies(self.mav, n, time_us, self.reply_timeout_s, self.telemetry)
+        started, received = time.monotonic(), []
+        wait = (n, time_us, self.reply_timeout_s, started, self.telemetry, received)
+        actuator = await_reply(self.mav, "BALANCE_ACTUATOR", *wait)
+        # the plant steps while the firmware still packs and sends its BALANCE_STATE
+        result = self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
+        state = await_reply(self.mav, "BALANCE_STATE", *wait)
         self.log.append(truth, actuator, state)
-        return self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
+        return result
 
     def run(self, duration_s: float, progress: Callable[[int, int], None] | None = None) -> bool:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""

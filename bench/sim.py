@@ -168,6 +168,11 @@ class SimHarness:
             time.sleep(0.005)
         return self._read_stats()
 
+    def cpu_seconds(self) -> float:
+        """CPU time the harness process has used so far (user + system), from /proc."""
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def _read_stats(self) -> dict:
         try:
             return json.loads(self.stats_path.read_text())

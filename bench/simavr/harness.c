@@ -80,6 +80,7 @@ typedef struct options {
 	const char *eeprom_file;   /* --eeprom: loaded at start, saved at exit */
 	int free_run;              /* --free-run: never wait while the AVR sleeps */
 	uint64_t max_cycles;       /* --max-cycles, 0 = unlimited */
+	const char *profile_file;  /* --profile: cycles per flash address at exit */
 } options_t;
 
 typedef struct harness {
@@ -100,6 +101,7 @@ typedef struct harness {
 	int64_t idle_debt_ns;      /* emulated idle time not yet matched by wall-time waiting */
 	unsigned motor_duty_max;   /* largest duty (0..255) seen on either motor PWM pin */
 	int lockstep_silent;       /* the bench outwaited the lockstep grace: time runs on */
+	uint64_t *profile_cycles;  /* --profile: awake cycles per flash word (NULL when off) */
 } harness_t;
 
 enum { WOKE_INPUT = 1, WOKE_SIGNAL = 2 };
@@ -181,6 +183,7 @@ static const char usage_text[] =
 	"  --eeprom FILE      load EEPROM from FILE (if present), save it there at exit\n"
 	"  --free-run         never wait for wall time while the AVR sleeps\n"
 	"  --max-cycles N     stop after N emulated cycles\n"
+	"  --profile FILE     write \"byte_address cycles\" per executed instruction at exit\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -218,6 +221,7 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 	else if (!strcmp(name, "step-log")) opt->step_log = value;
 	else if (!strcmp(name, "eeprom")) opt->eeprom_file = value;
 	else if (!strcmp(name, "free-run")) opt->free_run = 1;
+	else if (!strcmp(name, "profile")) opt->profile_file = value;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -236,7 +240,8 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		{ "freq", required_argument, 0, 0 }, { "pty-file", required_argument, 0, 0 },
 		{ "stats", required_argument, 0, 0 }, { "step-log", required_argument, 0, 0 },
 		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
-		{ "max-cycles", required_argument, 0, 0 }, { "help", no_argument, 0, 'h' },
+		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
+		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
 	*opt = (options_t){ .mcu = "atmega328p", .freq_hz = 16000000 };
@@ -721,6 +726,30 @@ static int firmware_stopped(const harness_t *h, int state)
 	return EXIT_FW_CRASHED;
 }
 
+/* --profile: charges the awake cycles of one avr_run() (its cycles less the sleep it
+ * added, which the sleep callback counted) to the instruction it started at. */
+static void profile_sample(harness_t *h, avr_flashaddr_t pc_before, avr_cycle_count_t cycle_before,
+		uint64_t sleep_before)
+{
+	uint64_t awake = (h->avr->cycle - cycle_before) - (h->stats.sleep_cycles - sleep_before);
+	if (pc_before <= h->avr->flashend)
+		h->profile_cycles[pc_before >> 1] += awake;
+}
+
+/* Writes --profile FILE: one "byte_address cycles" line per instruction that ran; 0 or -1. */
+static int profile_save(const harness_t *h)
+{
+	FILE *f = fopen(h->opt.profile_file, "w");
+	if (!f) {
+		report("cannot write --profile %s: %s", h->opt.profile_file, strerror(errno));
+		return -1;
+	}
+	for (uint32_t word = 0; word <= h->avr->flashend >> 1; word++)
+		if (h->profile_cycles[word])
+			fprintf(f, "0x%05x %" PRIu64 "\n", word << 1, h->profile_cycles[word]);
+	return fclose(f) == 0 ? 0 : -1;
+}
+
 /* Runs the AVR until a signal, the pty closing, --max-cycles or the firmware stopping. */
 static int run_emulation(harness_t *h)
 {
@@ -728,8 +757,12 @@ static int run_emulation(harness_t *h)
 	h->next_service_cycle = 0;
 	for (;;) {
 		avr_flashaddr_t pc_before = avr->pc;
+		avr_cycle_count_t cycle_before = avr->cycle;
+		uint64_t sleep_before = h->stats.sleep_cycles;
 		int state = avr_run(avr);
 		stats_sample_sp(&h->stats, avr, pc_before);
+		if (h->profile_cycles)
+			profile_sample(h, pc_before, cycle_before, sleep_before);
 		if (state == cpu_Done || state == cpu_Crashed)
 			return firmware_stopped(h, state);
 		if (avr->cycle >= h->next_service_cycle) {
@@ -765,6 +798,13 @@ static int setup(harness_t *h)
 	avr_register_io_write(h->avr, STEP_REGISTER_DATA_ADDR, on_step_register_write, h);
 	if (stats_init(&h->stats, h->avr->ramend, h->opt.step_log, now_ns()) < 0)
 		return EXIT_USAGE;
+	if (h->opt.profile_file) {
+		h->profile_cycles = calloc((h->avr->flashend >> 1) + 1, sizeof(uint64_t));
+		if (!h->profile_cycles) {
+			report("out of memory for --profile");
+			return EXIT_USAGE;
+		}
+	}
 	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0)
 		return EXIT_USAGE;
 	return 0;
@@ -776,6 +816,8 @@ static int finish(harness_t *h, int code)
 	if (h->avr && h->opt.eeprom_file && eeprom_save(h) < 0 && code == EXIT_OK)
 		code = EXIT_RUNTIME;
 	if (h->avr && dump_stats(h) < 0 && code == EXIT_OK)
+		code = EXIT_RUNTIME;
+	if (h->profile_cycles && profile_save(h) < 0 && code == EXIT_OK)
 		code = EXIT_RUNTIME;
 	stats_close(&h->stats);
 	ptylink_close(&h->link);

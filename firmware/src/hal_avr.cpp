@@ -251,14 +251,21 @@ void hal_eeprom_write(uint16_t addr, const void *src, uint16_t n)
     eeprom_update_block(src, (void *)(uintptr_t)addr, n);
 }
 
-/* Sleep mode idle, set once in hal_init; `sei` then `sleep` runs the sleep before any
- * interrupt, so a frame completed after the check still wakes the CPU. */
+extern "C" volatile unsigned long timer0_overflow_count; /* Arduino core: Timer0 overflows */
+
+/* Sleep mode idle, set once in hal_init. Sleeps until a frame waits or the millis clock
+ * ticks (Timer0, every 1.024 ms): the UART's byte interrupts wake the CPU too, and going
+ * straight back to sleep on those keeps the main loop's checks off every byte (on a
+ * lockstep step that was a third of the CPU's cycles). `sei` then `sleep` runs the sleep
+ * before any interrupt, so an event after the check still wakes the CPU. */
 void hal_idle(void)
 {
+    uint8_t tick = (uint8_t)timer0_overflow_count;
     cli();
-    if (!link_rx_waiting()) {
+    while (!link_rx_waiting() && (uint8_t)timer0_overflow_count == tick) {
         sei();
         sleep_cpu();
+        cli();
     }
     sei();
 }

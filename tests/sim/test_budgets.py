@@ -6,16 +6,9 @@ marks), so link parsing and telemetry are inside the budget.
 """
 from __future__ import annotations
 
-import math
-import random
-import subprocess
-import time
-
 import pytest
 
-from bench.link import SimLink
-from bench.mav import Mav
-from bench.sim import SimHarness
+from bench.perf import build_sizes, hil_step_stats, symbol_address
 
 CPU_HZ = 16_000_000
 PERIOD_CYCLES = CPU_HZ // 100          # the 10 ms control period
@@ -34,51 +27,14 @@ def sim_firmware(bench_target, firmware):
     return firmware
 
 
-def _samples(count: int, seed: int = 7):
-    """A wobbling robot: pitch +-10 deg with accelerometer and gyro noise, in raw counts."""
-    rng = random.Random(seed)
-    for n in range(count):
-        pitch = math.radians(10) * math.sin(n / 15)
-        rate_dps = math.degrees(math.radians(10) / 15 * math.cos(n / 15) * 100)
-        accel = (round(-256 * math.sin(pitch) + rng.gauss(0, 3)), round(rng.gauss(0, 3)),
-                 round(256 * math.cos(pitch) + rng.gauss(0, 3)))
-        gyro = (round(rng.gauss(0, 5)), round(rate_dps * 14.375 + rng.gauss(0, 5)), round(rng.gauss(0, 5)))
-        yield (n + 1) * 10_000, accel, gyro
-
-
 def run_steps(elf, params: dict[str, float], steps: int = STEPS, settle_s: float = 0.0) -> dict:
-    """Set params, run `steps` HIL steps, return the harness stats and the last BALANCE_STATE.
-
-    With settle_s, one more step follows after settle_s of silence, so the once-a-second
-    painted-stack scan has run since the deepest step."""
-    with SimLink(SimHarness(elf).start()) as link:
-        mav = Mav(link)
-        mav.wait_heartbeat()
-        for name, value in params.items():
-            assert mav.set_param(name, value) == value, f"{name}={value} refused"
-        mav.set_hil(True)
-        before = link.harness.stats()["steps"]
-        state = None
-        for time_us, accel, gyro in _samples(steps):
-            state = _exchange(mav, time_us, accel, gyro)
-        stats = link.harness.stats()
-        if settle_s:
-            time.sleep(settle_s)
-            state = _exchange(mav, (steps + 1) * 10_000, accel, gyro)
-    stats["hil_steps"] = stats["steps"] - before
-    stats["state"] = state
-    return stats
-
-
-def _exchange(mav: Mav, time_us: int, accel, gyro):
-    mav.send_hil_imu(time_us, accel, gyro)
-    assert mav.recv_match(["BALANCE_ACTUATOR"], 2.0) is not None, f"no reply at {time_us}"
-    return mav.recv_match(["BALANCE_STATE"], 2.0)
+    """Harness stats of `steps` wobbling HIL steps with params (bench.perf.hil_step_stats)."""
+    return hil_step_stats(elf, params, steps, settle_s)
 
 
 # Worst busy cycles per step measured with this firmware (see the README's budget table),
 # plus 3 %: a regression guard that fails when a change makes a step more expensive.
-MEASURED_CEILING = {"none": 18_000, "seed-kf": 23_100, "textbook-kf": 23_400, "enkf16": 56_600}
+MEASURED_CEILING = {"none": 17_250, "seed-kf": 22_400, "textbook-kf": 22_500, "enkf16": 55_900}
 CASES = [
     ("none", {"FILTER": 0}, SEED_KF_BUDGET),
     ("seed-kf", {"FILTER": 1}, SEED_KF_BUDGET),
@@ -117,18 +73,9 @@ def test_step_cycles_do_not_regress(sim_firmware, step_stats, name, params, budg
     assert worst <= MEASURED_CEILING[name], f"{name}: worst step {worst} cycles, was <= {MEASURED_CEILING[name]}"
 
 
-def _symbol(elf, name: str) -> int:
-    out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[2] == name:
-            return int(parts[0], 16) & 0xFFFF
-    raise AssertionError(f"symbol {name} not in {elf}")
-
-
 def test_stack_leaves_150_bytes_free_with_the_largest_ensemble(sim_firmware):
     stats = run_steps(sim_firmware, {"FILTER": 2, "ENKF_N": 32}, steps=100, settle_s=1.2)
-    end_of_bss = _symbol(sim_firmware, "_end")
+    end_of_bss = symbol_address(sim_firmware, "_end")
     free_bytes = stats["min_sp"] + 1 - end_of_bss
     print(f"\nstack: {free_bytes} bytes never reached by SP (harness), "
           f"{stats['state'].stack_free} bytes still painted (firmware)")
@@ -141,19 +88,8 @@ def test_stack_leaves_150_bytes_free_with_the_largest_ensemble(sim_firmware):
         f"painted high-water ({painted_free} free) below the harness's deepest SP ({free_bytes} free)")
 
 
-def _section_sizes(elf) -> dict[str, int]:
-    out = subprocess.run(["avr-size", "-A", str(elf)], capture_output=True, text=True, check=True).stdout
-    sizes = {}
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
-            sizes[parts[0]] = int(parts[1])
-    return sizes
-
-
 def test_flash_and_static_ram_within_budget(sim_firmware):
-    sizes = _section_sizes(sim_firmware)
-    flash = sizes[".text"] + sizes.get(".data", 0)
-    ram = sizes.get(".data", 0) + sizes.get(".bss", 0)
+    sizes = build_sizes(sim_firmware)
+    flash, ram = sizes["flash"], sizes["static_ram"]
     assert flash <= FLASH_BUDGET, f"flash {flash} bytes > {FLASH_BUDGET}"
     assert ram <= STATIC_RAM_BUDGET, f"static RAM {ram} bytes > {STATIC_RAM_BUDGET}"

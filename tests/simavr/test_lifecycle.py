@@ -128,6 +128,19 @@ def test_max_cycles_stops_the_run(start_harness):
     assert 2_000_000 <= cycles < 2_000_000 + 20_000, f"stopped at cycle {cycles}"
 
 
+def test_profile_charges_every_awake_cycle_to_an_instruction(start_harness, tmp_path):
+    profile = tmp_path / "profile.txt"
+    harness = start_harness(FIRMWARE, "--max-cycles", "2000000", "--free-run", "--profile", str(profile))
+    assert harness.proc.wait(timeout=5.0) == 0
+    stats = json.loads(harness.stats_path.read_text())
+    rows = [line.split() for line in profile.read_text().splitlines()]
+    addresses = [int(address, 16) for address, _ in rows]
+    charged = sum(int(cycles) for _, cycles in rows)
+    awake = stats["cycles"] - stats["sleep_cycles"]
+    assert rows and all(a % 2 == 0 and a < 32 * 1024 for a in addresses), "profile rows are not flash word addresses"
+    assert abs(charged - awake) <= 10, f"profile charges {charged} cycles, the AVR was awake for {awake}"
+
+
 def test_pty_file_names_the_announced_pty(start_harness, tmp_path):
     pty_file = tmp_path / "pty"
     harness = start_harness(FIRMWARE, "--pty-file", str(pty_file))
@@ -139,5 +152,5 @@ def test_help_lists_the_options(simavr_build):
     result = subprocess.run([str(HARNESS), "--help"], capture_output=True, text=True, timeout=5)
     assert result.returncode == 0
     for option in ("--firmware", "--mcu", "--freq", "--pty-file", "--stats", "--step-log",
-                   "--eeprom", "--free-run", "--max-cycles"):
+                   "--eeprom", "--free-run", "--max-cycles", "--profile"):
         assert option in result.stdout, f"--help does not mention {option}"
