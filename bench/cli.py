@@ -94,6 +94,26 @@ def _parse_set(text: str) -> tuple[str, float]:
     return name.strip().upper(), number
 
 
+def _parse_fault(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"--fault {text!r}: expected NAME=VALUE, e.g. --fault flipped=0.01")
+    return name.strip(), value.strip()
+
+
+def _link_faults(args: argparse.Namespace):
+    """The --fault options as LinkFaults over the scenario's own, or None without any."""
+    if not args.fault:
+        return None
+    from bench.faults import LinkFaults
+    from bench.scenario import load_scenario
+
+    base = load_scenario(args.scenario).link_faults
+    values = {f: getattr(base, f) for f in LinkFaults.__dataclass_fields__} if base else {}
+    values.update(dict(args.fault))
+    return LinkFaults.from_mapping(values, "--fault")
+
+
 def _default_record(args: argparse.Namespace) -> Path:
     stem = f"{Path(args.scenario).stem}-{Path(args.robot).stem}-seed{args.seed}"
     return Path("rides") / f"{stem}.tlog"
@@ -118,7 +138,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
     view = _ride_view(args, record)
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
-                    overrides=dict(args.set or []), seed=args.seed, record=record,
+                    overrides=dict(args.set or []), seed=args.seed, record=record, link_faults=_link_faults(args),
                     taps=(view.tap,) if view is not None else ())
     progress = _progress_bar if sys.stderr.isatty() and not args.json else None
     with view or contextlib.nullcontext():
@@ -226,7 +246,20 @@ def _print_ride(s, args: argparse.Namespace) -> None:
           f"{after}")
     if s.max_step_cycles is not None:
         print(f"  worst firmware step {s.max_step_cycles} cycles")
+    _print_link(s.link or {})
     print(f"  recording: {s.record}")
+
+
+def _print_link(link: dict) -> None:
+    """The link's trouble during a ride, if it had any: injected faults, bad frames, resends, failsafes."""
+    for direction, count in (link.get("injected") or {}).items():
+        if count:
+            done = ", ".join(f"{count.get(k, 0)} {k}" for k in ("lost", "flipped", "doubled", "stalls") if count.get(k))
+            print(f"  link faults injected {direction.replace('_', ' ')}: {done or 'none'} of {count.get('bytes', 0)} bytes")
+    if link.get("bad_frames") or link.get("resends"):
+        print(f"  link: {link['bad_frames']} frames failed their CRC, {link['resends']} samples sent again")
+    for event in link.get("failsafes", []):
+        print(f"  FAILSAFE at step {event['step']} (t = {event['time_s']:.2f} s): {event['reason']}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -242,6 +275,9 @@ def build_parser() -> argparse.ArgumentParser:
     ride.add_argument("--set", action="append", type=_parse_set, metavar="NAME=VALUE",
                       help="firmware parameter for this ride (repeatable; wins over the scenario's)")
     ride.add_argument("--seed", type=int, default=1, help="seed of the plant's noise (default: 1)")
+    ride.add_argument("--fault", action="append", type=_parse_fault, metavar="NAME=VALUE",
+                      help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
+                           "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
     ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
     ride.add_argument("--json", action="store_true", help="print exactly one JSON object")
     _add_viewer_options(ride, ports=False)

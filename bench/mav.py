@@ -14,6 +14,7 @@ from typing import Callable, Iterable
 
 import protocol
 from bench.errors import HandshakeError
+from bench.frames import MAVLINK1_STX, MAVLINK2_STX, FrameSplitter
 from bench.link import Link
 
 BENCH_SYSTEM_ID = 255          # a ground station's id, as MAVProxy and QGroundControl use
@@ -21,8 +22,6 @@ BENCH_COMPONENT_ID = 190       # MAV_COMP_ID_MISSIONPLANNER
 FIRMWARE_SYSTEM_ID = 1
 FIRMWARE_COMPONENT_ID = 1
 HEARTBEAT_TIMEOUT_S = 5.0
-MAVLINK1_STX = 0xFE
-MAVLINK2_STX = 0xFD
 
 Tap = Callable[[str, bytes], None]  # (direction "rx" or "tx", raw frame bytes)
 
@@ -39,11 +38,10 @@ class Mav:
         self.link = link
         self.dialect = protocol.dialect()
         self.mav = self.dialect.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self.mav.robust_parsing = True
+        self._frames = FrameSplitter(self.mav)
         self._pending: deque = deque()
         self.taps: list[Tap] = []
         self.bytes_in = 0
-        self.bad_frames = 0
         self.v1_frames = 0
         self.frames_in = 0
         self.seen_ids: set[int] = set()
@@ -59,16 +57,18 @@ class Mav:
         return frame
 
     # -- receiving -----------------------------------------------------------
+    @property
+    def bad_frames(self) -> int:
+        """Frame starts received that held no intact frame of the dialect (damage, garbage)."""
+        return self._frames.bad_starts
+
     def _feed(self, data: bytes) -> None:
         self.bytes_in += len(data)
-        for msg in self.mav.parse_buffer(data) or ():
+        for msg in self._frames.feed(data):
             self._accept(msg)
 
     def _accept(self, msg) -> None:
-        if msg.get_type() == "BAD_DATA":
-            self.bad_frames += 1
-            return
-        if bytes(msg.get_msgbuf()[:1]) == bytes([MAVLINK1_STX]):
+        if msg.get_msgbuf()[0] == MAVLINK1_STX:
             self.v1_frames += 1
         self.seen_ids.add(msg.get_msgId())
         self.frames_in += 1

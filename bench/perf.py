@@ -290,14 +290,14 @@ def tile_recording(source: Path, target: Path, minutes: float) -> tuple[int, flo
 
 def replay_to_rrd(tlog: Path, rrd: Path) -> float:
     """Wall seconds to log a whole tlog into an .rrd file (unpaced)."""
-    from bench.replay_view import open_recording, replay_records
+    from bench.replay_view import open_recording, replay_frames_unpaced
     from bench.viewer import ViewerOutput, ViewerSession
 
-    _, rest, first = open_recording(tlog)
+    reader, _, _ = open_recording(tlog)
     session = ViewerSession(ViewerOutput("rrd", rrd_path=rrd), name=tlog.stem)
     started = time.perf_counter()
     try:
-        replay_records(session.logger, first, rest, 0.0)
+        replay_frames_unpaced(session.logger, reader)
     finally:
         session.close()
     return time.perf_counter() - started

@@ -112,7 +112,8 @@ def _recording_dir(nodeid: str) -> Path:
 
 @pytest.fixture
 def hil(request, bench_target: BenchTarget, firmware: Path | None):
-    """Run rides: hil(scenario="default", robot="seed", duration_s=None, overrides=None, seed=1) -> Ride."""
+    """Run rides: hil(scenario="default", robot="seed", duration_s=None, overrides=None, seed=1,
+    **more) -> Ride; `more` are other RideSpec fields (link_faults, reply_timeout_s)."""
     from bench.ride import RideSpec, run_ride
 
     folder = _recording_dir(request.node.nodeid)
@@ -121,12 +122,12 @@ def hil(request, bench_target: BenchTarget, firmware: Path | None):
     request.node.hil_recordings = []
 
     def ride(scenario: str = "default", robot: str = "seed", duration_s: float | None = None,
-             overrides: dict[str, float] | None = None, seed: int = 1):
+             overrides: dict[str, float] | None = None, seed: int = 1, **more):
         record = folder / f"{len(request.node.hil_recordings)}-{Path(scenario).stem}-{Path(robot).stem}.tlog"
         request.node.hil_recordings.append(record)
         spec = RideSpec(target=bench_target.target, baud=bench_target.baud, firmware=firmware, robot=robot,
                         scenario=scenario, duration_s=duration_s, overrides=dict(overrides or {}), seed=seed,
-                        record=record)
+                        record=record, **more)
         return run_ride(spec)
 
     yield ride

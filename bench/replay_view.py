@@ -30,6 +30,7 @@ from bench.viewer import DEFAULT_GRPC_PORT, DEFAULT_WEB_PORT, ViewerOutput, View
 
 PACE_SLICE_S = 0.05            # paced replay logs what is due in slices of this much wall time
 UNPACED_BATCH_RECORDS = 4096
+COLUMN_BATCH_RECORDS = 50_000  # an unpaced replay decodes and logs this many records at a time
 RECV_POLL_S = 0.1
 
 
@@ -105,6 +106,21 @@ def replay_records(logger, first: TlogRecord, rest: Iterator[TlogRecord], speed:
     return count
 
 
+def replay_frames_unpaced(logger, reader: TlogReader, progress: Callable[[int], None] | None = None) -> int:
+    """Log every record as fast as possible, the frequent messages column-wise; returns how many."""
+    count, batch = 0, []
+    for offset, _, frame in reader.frames():
+        batch.append(frame)
+        if len(batch) >= COLUMN_BATCH_RECORDS:
+            logger.log_intact_frames(batch)
+            count += len(batch)
+            batch = []
+            if progress is not None:
+                progress(offset)
+    logger.log_intact_frames(batch)
+    return count + len(batch)
+
+
 def _byte_progress(size_bytes: int) -> Callable[[int], None] | None:
     if not sys.stderr.isatty() or size_bytes == 0:
         return None
@@ -131,8 +147,12 @@ def cmd_replay_view(args: argparse.Namespace) -> int:
     session = ViewerSession(output, name=path.stem)
     started = time.monotonic()
     progress = _byte_progress(reader.size)
+    speed = _replay_speed(args, output)
     try:
-        count = replay_records(session.logger, first, rest, _replay_speed(args, output), progress)
+        if speed <= 0:
+            count = replay_frames_unpaced(session.logger, reader, progress)
+        else:
+            count = replay_records(session.logger, first, rest, speed, progress)
     finally:
         session.close()
     if progress is not None:

@@ -11,9 +11,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+from bench.faults import FaultyLink, LinkFaults
 from bench.link import DEFAULT_BAUD, SimLink, open_link
 from bench.mav import Mav
-from bench.runner import LockstepRunner, Recorder, RideError, RideSummary, summarize
+from bench.runner import FAULTY_REPLY_TIMEOUT_S, LockstepRunner, Recorder, RideError, RideSummary, summarize
 from bench.scenario import Scenario, load_scenario
 
 DEFAULT_DURATION_S = 10.0
@@ -33,6 +34,8 @@ class RideSpec:
     seed: int = 1
     record: Path | None = None
     taps: tuple = ()            # extra frame taps (a viewer): (direction, frame) -> None, never blocking
+    link_faults: LinkFaults | None = None   # damage to inject into the link (wins over the scenario's)
+    reply_timeout_s: float | None = None    # patience per step (default 2 s, 10 s with link faults)
 
 
 @dataclass
@@ -77,15 +80,23 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
     recorder = Recorder(spec.record) if spec.record else None
     try:
         with open_link(spec.target, baud=spec.baud, firmware=spec.firmware) as link:
+            faults = spec.link_faults or scenario.link_faults
+            if faults is not None and faults.active:
+                link = FaultyLink(link, faults).disarm()    # the faults start with the first step
             runner = LockstepRunner(Mav(link), model, recorder=recorder, taps=spec.taps)
             params = runner.boot({**scenario.params, **spec.overrides})
+            if isinstance(link, FaultyLink):
+                link.arm()
+                runner.reply_timeout_s = FAULTY_REPLY_TIMEOUT_S
+            if spec.reply_timeout_s is not None:
+                runner.reply_timeout_s = spec.reply_timeout_s
             started = time.monotonic()
             balanced = runner.run(duration_s, progress)
             wall_s = time.monotonic() - started
-            cycles = _max_step_cycles(link)
+            cycles = _max_step_cycles(getattr(link, "inner", link))
     finally:
         if recorder is not None:
             recorder.close()
     summary = summarize(runner.log, balanced=balanced, wall_time_s=wall_s, params=params,
-                        max_step_cycles=cycles, record=spec.record)
+                        max_step_cycles=cycles, record=spec.record, link=runner.link_report())
     return Ride(summary, runner, scenario)

@@ -15,8 +15,10 @@ same bytes.
 from __future__ import annotations
 
 import math
+import statistics
 import struct
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -26,6 +28,13 @@ from bench.mav import Mav
 from bench.tlog import TlogWriter
 
 REPLY_TIMEOUT_S = 2.0
+RESEND_MAX_S = 0.3      # a reply this late means a lost sample or reply: send the sample again
+                        # (below the harness's 0.5 s lockstep grace, so emulated time is still held)
+RESEND_MIN_S = 0.005    # on a damaged link, sooner: RESEND_LATENCIES times the median latency of
+RESEND_LATENCIES = 5    # recent replies, but not below this
+RESEND_FIRST_S = 0.05   # before any reply has been timed
+DAMAGE_MEMORY_STEPS = 100   # a link counts as damaged this many steps after its last bad frame
+FAULTY_REPLY_TIMEOUT_S = 10.0   # the patience per step on a link with injected faults
 WARMUP_S = 3.0          # the paper's filter converges from its zero start within about 3 s
 SETTLE_BAND_DEG = 1.0   # settled: |pitch| stays within this band for the rest of the ride
 TRUTH_COMPONENT_ID = 200  # PLANT_TRUTH comes from the bench's system, its own component
@@ -136,16 +145,16 @@ def _check_reboot(mav: Mav, msg, n: int, time_us: int) -> None:
                         f"HEARTBEAT system_status {msg.system_status}, base_mode {msg.base_mode:#04x}")
 
 
-def await_reply(mav: Mav, kind: str, n: int, time_us: int, timeout_s: float, started: float,
-                telemetry: list, received: list[str]):
-    """The next `kind` frame stamped time_us (the reply to step n's sample), within timeout_s
-    of the monotonic time started. Other frames go to telemetry (their names to received); a reboot or HIL exit,
-    or silence past the deadline, is a RideError naming the step and what came instead."""
+def await_reply(mav: Mav, kind: str, n: int, time_us: int, timeout_s: float, telemetry: list,
+                received: list[str]):
+    """The next `kind` frame stamped time_us (the reply to step n's sample) within timeout_s,
+    or None. Other frames go to telemetry (their names to received); a reboot or HIL exit
+    is a RideError naming the step."""
+    deadline = time.monotonic() + timeout_s
     while True:
-        msg = mav.recv(max(0.0, started + timeout_s - time.monotonic()))
+        msg = mav.recv(max(0.0, deadline - time.monotonic()))
         if msg is None:
-            raise RideError(f"no {kind} for step {n} (t = {time_us / 1e6:.2f} s) within {timeout_s:.1f} s; "
-                            f"received since the sample: {', '.join(received) or 'nothing'}")
+            return None
         received.append(msg.get_type())
         _check_reboot(mav, msg, n, time_us)
         if msg.get_type() == kind and msg.time_usec == time_us:
@@ -153,13 +162,24 @@ def await_reply(mav: Mav, kind: str, n: int, time_us: int, timeout_s: float, sta
         telemetry.append(msg)
 
 
+def _no_reply(kind: str, n: int, time_us: int, timeout_s: float, received: list[str], resends: int = 0) -> RideError:
+    again = f" and {resends} resends of the sample" if resends else ""
+    return RideError(f"no {kind} for step {n} (t = {time_us / 1e6:.2f} s) within {timeout_s:.1f} s{again}; "
+                     f"received since the sample: {', '.join(received) or 'nothing'}")
+
+
 def step_replies(mav: Mav, n: int, time_us: int, timeout_s: float, telemetry: list):
     """The BALANCE_ACTUATOR and then the BALANCE_STATE answering the sample of step n, stamped
-    time_us, within timeout_s; see await_reply."""
-    started = time.monotonic()
+    time_us, within timeout_s; RideError naming what came instead."""
+    deadline = time.monotonic() + timeout_s
     received: list[str] = []
-    actuator = await_reply(mav, "BALANCE_ACTUATOR", n, time_us, timeout_s, started, telemetry, received)
-    return actuator, await_reply(mav, "BALANCE_STATE", n, time_us, timeout_s, started, telemetry, received)
+    replies = []
+    for kind in ("BALANCE_ACTUATOR", "BALANCE_STATE"):
+        reply = await_reply(mav, kind, n, time_us, max(0.0, deadline - time.monotonic()), telemetry, received)
+        if reply is None:
+            raise _no_reply(kind, n, time_us, timeout_s, received)
+        replies.append(reply)
+    return tuple(replies)
 
 
 class LockstepRunner:
@@ -175,6 +195,13 @@ class LockstepRunner:
         self.period_us = 10_000
         self.log = StepLog()
         self.telemetry: list = []       # every received frame that is not a step's reply
+        self._latencies_s: deque[float] = deque(maxlen=50)   # of recent first replies
+        self._bad_frames_seen = 0
+        self._damage_step: int | None = None   # the step of the last bad frame
+        self._step_now = 0
+        self.resends = 0                # samples sent again because no reply came
+        self.failsafes: list[dict] = []  # steps whose reply said the link failsafe had tripped
+        self._marked = (0, 0, None)     # resends, bad frames, fault counts already marked in the recording
         self._truth_mav = mav.dialect.MAVLink(None, srcSystem=mav.mav.srcSystem, srcComponent=TRUTH_COMPONENT_ID)
         # every frame, PLANT_TRUTH included, goes to the recorder first, then to the other taps
         self._truth_sinks = ([recorder] if recorder is not None else []) + list(taps)
@@ -192,6 +219,7 @@ class LockstepRunner:
         """Step n: truth and sample at t_n to the recording and the firmware, PWM into the plant;
         returns the plant's StepResult (the truth and IMU sample at t_n+1)."""
         time_us = n * self.period_us
+        self._step_now = n
         truth = self.plant.truth()
         if self.recorder is not None:
             self.recorder.now_us = time_us
@@ -200,16 +228,87 @@ class LockstepRunner:
             self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
             for sink in self._truth_sinks:
                 sink("tx", frame)
-        self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
-                              (sample.gyro_x, sample.gyro_y, sample.gyro_z))
-        started, received = time.monotonic(), []
-        wait = (n, time_us, self.reply_timeout_s, started, self.telemetry, received)
-        actuator = await_reply(self.mav, "BALANCE_ACTUATOR", *wait)
+        def send() -> None:
+            self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
+                                  (sample.gyro_x, sample.gyro_y, sample.gyro_z))
+
+        send()
+        actuator = self._reply("BALANCE_ACTUATOR", n, time_us, send)
         # the plant steps while the firmware still packs and sends its BALANCE_STATE
         result = self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
-        state = await_reply(self.mav, "BALANCE_STATE", *wait)
+        state = self._reply("BALANCE_STATE", n, time_us, send)
         self.log.append(truth, actuator, state)
+        if actuator.flags & self.mav.dialect.BALANCE_STATUS_FAILSAFE_LINK:
+            self.failsafes.append({"step": n, "time_s": time_us / 1e6, "reason": "HIL link timeout: motors off"})
+        self._mark_faults(n)
         return result
+
+    def resend_s(self) -> float:
+        """How long to wait for a reply before sending the sample again. On a clean link
+        RESEND_MAX_S: a resend is then rare, and a recording stays the same however loaded the
+        machine is. On a damaged one (injected faults, or a bad frame in the last
+        DAMAGE_MEMORY_STEPS steps) RESEND_LATENCIES times the median latency of recent replies."""
+        if not self._link_damaged():
+            return RESEND_MAX_S
+        if not self._latencies_s:
+            return RESEND_FIRST_S
+        typical = statistics.median(self._latencies_s) * RESEND_LATENCIES
+        return min(RESEND_MAX_S, max(RESEND_MIN_S, typical))
+
+    def _link_damaged(self) -> bool:
+        faults = getattr(self.mav.link, "faults", None)
+        if faults is not None and getattr(self.mav.link, "armed", False) and faults.active:
+            return True
+        if self.mav.bad_frames != self._bad_frames_seen:
+            self._bad_frames_seen, self._damage_step = self.mav.bad_frames, self._step_now
+        return self._damage_step is not None and self._step_now - self._damage_step < DAMAGE_MEMORY_STEPS
+
+    def _reply(self, kind: str, n: int, time_us: int, send: Callable[[], None]):
+        """The `kind` reply to step n; the sample is sent again when none comes within resend_s
+        (the firmware answers a repeated sample again without stepping twice)."""
+        started, received, resends = time.monotonic(), [], 0
+        while True:
+            left_s, wait_s = started + self.reply_timeout_s - time.monotonic(), self.resend_s()
+            sent_at = time.monotonic()
+            reply = await_reply(self.mav, kind, n, time_us, max(0.0, min(wait_s, left_s)), self.telemetry, received)
+            if reply is not None:
+                if resends == 0:
+                    self._latencies_s.append(time.monotonic() - sent_at)
+                return reply
+            if left_s <= wait_s:
+                raise _no_reply(kind, n, time_us, self.reply_timeout_s, received, resends)
+            send()
+            resends += 1
+            self.resends += 1
+
+    def _mark_faults(self, n: int) -> None:
+        """A STATUSTEXT into the recording (and the taps) after a step that saw resends, bad
+        frames or injected faults, so a recording says where its link was damaged."""
+        faults = getattr(self.mav.link, "summary", None)
+        now = (self.resends, self.mav.bad_frames, faults() if faults else None)
+        if now == self._marked or not self._truth_sinks:
+            self._marked = now
+            return
+        lost = flipped = 0
+        if now[2] is not None:
+            before = self._marked[2] or {}
+            for direction, count in now[2].items():
+                lost += count.get("lost", 0) - before.get(direction, {}).get("lost", 0)
+                flipped += count.get("flipped", 0) - before.get(direction, {}).get("flipped", 0)
+        text = (f"link step {n}: resent {now[0] - self._marked[0]} bad {now[1] - self._marked[1]} "
+                f"lost {lost} flip {flipped}")
+        d = self.mav.dialect
+        frame = d.MAVLink_statustext_message(d.MAV_SEVERITY_NOTICE, text.encode()[:50]).pack(self._truth_mav)
+        self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
+        for sink in self._truth_sinks:
+            sink("tx", frame)
+        self._marked = now
+
+    def link_report(self) -> dict:
+        """Resends, frames that failed their CRC, injected faults and failsafes of the ride so far."""
+        faults = getattr(self.mav.link, "summary", None)
+        return {"resends": self.resends, "bad_frames": self.mav.bad_frames,
+                "injected": faults() if faults else None, "failsafes": list(self.failsafes)}
 
     def run(self, duration_s: float, progress: Callable[[int, int], None] | None = None) -> bool:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""
@@ -248,6 +347,7 @@ class RideSummary:
     record: str | None
     final_x_m: float
     max_abs_speed_m_s: float
+    link: dict | None = None    # resends, bad frames, injected faults, failsafes (LockstepRunner.link_report)
 
 
 def _rms_deg(values: list[float], reference: list[float]) -> float | None:
@@ -267,7 +367,7 @@ def settle_time_s(log: StepLog, band_deg: float = SETTLE_BAND_DEG) -> float | No
 
 
 def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[str, float],
-              max_step_cycles: int | None, record: Path | None) -> RideSummary:
+              max_step_cycles: int | None, record: Path | None, link: dict | None = None) -> RideSummary:
     """The ride's figures: truth against the firmware's estimate and accelerometer angle."""
     after = [i for i, t in enumerate(log.time_s) if t >= WARMUP_S] or list(range(len(log.time_s)))
     truth = [log.pitch_rad[i] for i in after]
@@ -289,4 +389,5 @@ def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[
         record=str(record) if record else None,
         final_x_m=log.x_m[-1] if log.x_m else 0.0,
         max_abs_speed_m_s=max((abs(v) for v in log.velocity_m_s), default=0.0),
+        link=link,
     )

@@ -25,6 +25,9 @@ A scenario says how a ride starts and what happens during it:
     noise_scale = 1.0
     [params]                     # firmware parameters set before the ride (--set wins)
     FILTER = 1
+    [link_faults]                # optional: damage the link (bench.faults.LinkFaults; --fault wins)
+    flipped = 0.01               #   per byte: lost, flipped, doubled; delay_s; per written
+    seed = 1                     #   frame: stall (with stall_s), stall_at_write; direction
 """
 from __future__ import annotations
 
@@ -34,9 +37,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.errors import BenchError
+from bench.faults import LinkFaultError, LinkFaults
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-_TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params"}
+_TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params",
+             "link_faults"}
 _INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw_rad", "yaw_deg",
                  "yaw_rate_rad_s", "x_m", "y_m"}
 _PUSH_KEYS = {"at_s", "force_n", "duration_s", "height_m"}
@@ -83,6 +88,7 @@ class Scenario:
     contact: str = "rolling"
     noise_scale: float = 1.0
     params: dict[str, float] = field(default_factory=dict)
+    link_faults: LinkFaults | None = None   # damage to the link (bench.faults), None for a clean one
 
     def initial_state(self):
         """The plant's InitialState (degrees converted)."""
@@ -184,4 +190,14 @@ def load_scenario(name_or_path: str) -> Scenario:
         contact=contact,
         noise_scale=_number(f"{where} [imu]", "noise_scale", imu.get("noise_scale", 1.0)),
         params={str(k): _number(f"{where} [params]", k, v) for k, v in params.items()},
+        link_faults=_link_faults(where, data.get("link_faults")),
     )
+
+
+def _link_faults(where: str, table: dict | None) -> LinkFaults | None:
+    if table is None:
+        return None
+    try:
+        return LinkFaults.from_mapping(table, f"{where} [link_faults]")
+    except LinkFaultError as exc:
+        raise ScenarioError(str(exc)) from exc

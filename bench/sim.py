@@ -28,6 +28,7 @@ HARNESS_BIN = HARNESS_DIR / "build" / "balancebot-simavr"
 BUILD_DIR = REPO / "build"
 START_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 2.0
+SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")   # from libsimavr-dev: the harness builds against it
 
 
 @contextlib.contextmanager
@@ -64,7 +65,7 @@ def build_firmware(baud: int) -> Path:
 
 def build_harness() -> Path:
     """Build the simavr harness when missing or stale and return its path."""
-    if not Path("/usr/include/simavr/sim_avr.h").exists():
+    if not SIMAVR_HEADER.exists():
         raise HarnessError("simavr headers not found: apt-get install simavr libsimavr-dev")
     _run_make(["-C", str(HARNESS_DIR)], "the simavr harness", HarnessError, "see make -C bench/simavr")
     return HARNESS_BIN
@@ -159,14 +160,21 @@ class SimHarness:
         """Current counters (cycles, steps, max_step_cycles, min_sp, ...): asks the harness for a fresh dump."""
         if not self.running():
             return self.final_stats or {}
-        before = self.stats_path.stat().st_mtime_ns if self.stats_path.exists() else 0
+        before = self._stats_version()
         self.proc.send_signal(signal.SIGUSR1)
         deadline = time.monotonic() + 2.0
-        while time.monotonic() < deadline:
-            if self.stats_path.exists() and self.stats_path.stat().st_mtime_ns != before:
-                break
-            time.sleep(0.005)
+        while time.monotonic() < deadline and self._stats_version() == before:
+            time.sleep(0.0002)   # a dump takes some 100 us: the caller gets the cycle count of now
         return self._read_stats()
+
+    def _stats_version(self) -> tuple[int, int] | None:
+        """Which dump the stats file holds: each one is a new file renamed into place (a new inode;
+        the mtime alone repeats within the kernel's timestamp tick)."""
+        try:
+            st = self.stats_path.stat()
+        except FileNotFoundError:
+            return None
+        return st.st_ino, st.st_mtime_ns
 
     def cpu_seconds(self) -> float:
         """CPU time the harness process has used so far (user + system), from /proc."""

@@ -12,15 +12,13 @@ import struct
 import threading
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
 import protocol
+from bench.frames import decode_frame, frame_intact, frame_length
 
 FLUSH_PERIOD_S = 0.1
 STAMP = struct.Struct(">Q")
-MAVLINK1_STX = 0xFE
-MAVLINK2_STX = 0xFD
-MAVLINK2_SIGNED = 0x01
 
 
 class TlogWriter:
@@ -83,28 +81,6 @@ class TlogDamage:
         return f"damage at byte {self.offset} (record {self.record}): {self.reason}"
 
 
-def frame_length(data: bytes, at: int) -> int | None:
-    """Length of the MAVLink frame starting at data[at], or None if it is no frame start."""
-    stx = data[at]
-    if stx == MAVLINK2_STX and at + 3 <= len(data):
-        signed = data[at + 2] & MAVLINK2_SIGNED
-        return 12 + data[at + 1] + (13 if signed else 0)
-    if stx == MAVLINK1_STX and at + 2 <= len(data):
-        return 8 + data[at + 1]
-    return None
-
-
-def _decode(mav, frame: bytes):
-    """The message of one whole frame (its CRC checked), or None if it is not a known, intact one.
-    (The frame's bounds are known: decoding it at once is 3x faster than pymavlink's byte parser.)"""
-    dialect = protocol.dialect()
-    try:
-        msg = mav.decode(bytearray(frame))
-    except (dialect.MAVError, struct.error):
-        return None
-    return None if isinstance(msg, dialect.MAVLink_unknown) else msg
-
-
 class TlogReader:
     """Iterate the records of a tlog; after iteration `damage` says where it stopped early, if it did."""
 
@@ -114,20 +90,33 @@ class TlogReader:
         self.size = self.path.stat().st_size
 
     def __iter__(self) -> Iterator[TlogRecord]:
-        data = self.path.read_bytes()
         mav = protocol.dialect().MAVLink(None)
-        mav.robust_parsing = True
-        at = 0
-        index = 0
+        for at, time_us, frame, msg in self._walk(lambda frame: decode_frame(mav, frame)):
+            yield TlogRecord(at, time_us, frame, msg)
+
+    def frames(self) -> Iterator[tuple[int, int, bytes]]:
+        """(offset, time_us, frame) of every record, CRC checked but not decoded (3x faster
+        than iterating records); the same damage rule."""
+        for at, time_us, frame, _ in self._walk(frame_intact):
+            yield at, time_us, frame
+
+    def _walk(self, accept: Callable[[bytes], object]) -> Iterator[tuple[int, int, bytes, object]]:
+        """(offset, time_us, frame, accept(frame)) per record, up to the first one accept refuses."""
+        data = self.path.read_bytes()
+        at = index = 0
         while at < len(data):
-            record = self._record_at(data, at, index, mav)
-            if record is None:
+            frame = self._frame_at(data, at, index)
+            if frame is None:
                 return
-            yield record
-            at += STAMP.size + len(record.frame)
+            accepted = accept(frame)
+            if accepted is None or accepted is False:
+                self._stop(at, index, "frame fails its CRC or has an unknown message id")
+                return
+            yield at, STAMP.unpack_from(data, at)[0], frame, accepted
+            at += STAMP.size + len(frame)
             index += 1
 
-    def _record_at(self, data: bytes, at: int, index: int, mav) -> TlogRecord | None:
+    def _frame_at(self, data: bytes, at: int, index: int) -> bytes | None:
         if at + STAMP.size + 3 > len(data):
             return self._stop(at, index, "truncated record (file ends inside a timestamp or header)")
         length = frame_length(data, at + STAMP.size)
@@ -136,11 +125,7 @@ class TlogReader:
         frame = data[at + STAMP.size: at + STAMP.size + length]
         if len(frame) < length:
             return self._stop(at, index, f"truncated frame ({len(frame)} of {length} bytes)")
-        msg = _decode(mav, frame)
-        if msg is None:
-            return self._stop(at, index, "frame fails its CRC or has an unknown message id")
-        (time_us,) = STAMP.unpack_from(data, at)
-        return TlogRecord(at, time_us, frame, msg)
+        return frame
 
     def _stop(self, at: int, index: int, reason: str) -> None:
         self.damage = TlogDamage(at, index, reason)

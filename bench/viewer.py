@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import os
 import queue
+import re
 import shutil
 import signal
 import socket
@@ -36,6 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import protocol
+from bench.frames import MAVLINK2_STX, decode_frame, payload_of
 from bench.errors import BenchError
 
 APPLICATION_ID = "balancebot"
@@ -85,6 +87,80 @@ SERIES = {
 }
 
 
+# The plotted fields of the frequent messages: entity path, field, conversion (None, "deg" or
+# "std_deg"). The logger uses it one message at a time and column-wise for a whole recording.
+_IMU_FIELDS = tuple((f"imu_counts/{kind}_{axis}", f"{axis}{field}", None)
+                    for axis in "xyz" for kind, field in (("accel", "acc"), ("gyro", "gyro")))
+SCALAR_FIELDS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
+    "PLANT_TRUTH": (("pitch_deg/truth", "pitch", "deg"),),
+    "BALANCE_STATE": (
+        ("pitch_deg/estimate", "estimate", "deg"), ("pitch_deg/accel", "accel_angle", "deg"),
+        ("rate_deg_s/gyro", "gyro_rate", "deg"), ("rate_deg_s/bias", "bias", "deg"),
+        ("filter/variance_rad2", "uncertainty", None), ("filter/std_deg", "uncertainty", "std_deg"),
+        ("pid/p", "p_term", None), ("pid/i", "i_term", None), ("pid/d", "d_term", None),
+        ("pid/output", "output", None), ("firmware/step_us", "step_us", None),
+        ("firmware/stack_free_bytes", "stack_free", None), ("firmware/state_flags", "flags", None)),
+    "BALANCE_ACTUATOR": (("pwm/left", "pwm_left", None), ("pwm/right", "pwm_right", None),
+                         ("firmware/actuator_flags", "flags", None)),
+    "BALANCE_HIL_IMU": _IMU_FIELDS,
+    "RAW_IMU": _IMU_FIELDS,
+}
+
+
+def _convert(value: float, how: str | None) -> float:
+    if how == "deg":
+        return math.degrees(value)
+    if how == "std_deg":
+        return std_deg(value)
+    return float(value)
+
+
+def _convert_column(values: np.ndarray, how: str | None) -> np.ndarray:
+    """_convert on a whole column (the same float64 results)."""
+    values = values.astype(np.float64)
+    if how == "deg":
+        return np.degrees(values)
+    if how == "std_deg":
+        with np.errstate(invalid="ignore"):
+            return np.where(values >= 0, np.degrees(np.sqrt(np.abs(values))), np.nan)
+    return values
+
+
+_NUMPY_TYPES = {"Q": "<u8", "q": "<i8", "I": "<u4", "i": "<i4", "H": "<u2", "h": "<i2", "B": "u1", "b": "i1",
+                "f": "<f4", "d": "<f8", "c": "S1"}
+
+
+def message_dtype(message_class) -> np.dtype:
+    """The numpy dtype of a message's full payload, in wire order (from its struct format)."""
+    codes = re.findall(r"(\d*)([a-zA-Z])", message_class.unpacker.format.lstrip("<"))
+    fields = []
+    for name, (count, code) in zip(message_class.ordered_fieldnames, codes):
+        n = int(count) if count else 1
+        if code == "s":
+            fields.append((name, f"S{n}"))
+        else:
+            fields.append((name, _NUMPY_TYPES[code], (n,)) if n > 1 else (name, _NUMPY_TYPES[code]))
+    dtype = np.dtype(fields)
+    if dtype.itemsize != message_class.unpacker.size:
+        raise ValueError(f"{message_class.msgname}: numpy layout {dtype.itemsize} bytes, wire {message_class.unpacker.size}")
+    return dtype
+
+
+class _Column:
+    """The frames of one frequent message type in a batch: payloads, steps, times, record indexes."""
+
+    def __init__(self, message_class):
+        self.full_bytes = message_class.unpacker.size
+        self.dtype = message_dtype(message_class)
+        self.payloads: list[bytes] = []
+        self.steps: list[int] = []
+        self.times_us: list[int] = []
+
+    def values(self) -> np.ndarray:
+        """The payloads decoded in one go."""
+        return np.frombuffer(b"".join(self.payloads), dtype=self.dtype)
+
+
 class ViewerError(BenchError):
     """The rerun output could not be opened (no display, a busy port, an unwritable .rrd)."""
 
@@ -108,13 +184,24 @@ def std_deg(variance_rad2: float) -> float:
     return math.degrees(math.sqrt(variance_rad2)) if variance_rad2 >= 0 else math.nan
 
 
+def truth_poses(x_m, y_m, yaw_rad, pitch_rad, wheel_left_rad, wheel_right_rad):
+    """(entity, translation, quaternion) of the robot, its chassis and wheels from the truth."""
+    return ((ROBOT, [x_m, y_m, WHEEL_RADIUS_M], quaternion_about(2, yaw_rad)),
+            (CHASSIS, [0.0, 0.0, 0.0], quaternion_about(1, pitch_rad)),
+            (WHEELS["left"], [0.0, WHEEL_OFFSET_M["left"], 0.0], quaternion_about(1, wheel_left_rad)),
+            (WHEELS["right"], [0.0, WHEEL_OFFSET_M["right"], 0.0], quaternion_about(1, wheel_right_rad)))
+
+
 class _Rows:
-    """The rows of one batch, per entity, sent as columns at the end of the batch."""
+    """The rows of one batch, per entity, sent as columns at the end of the batch: rows added
+    one at a time first, then whole columns (from log_intact_frames), in the order added."""
 
     def __init__(self) -> None:
         self.scalars: dict[str, tuple[list, list, list]] = defaultdict(lambda: ([], [], []))
         self.poses: dict[str, tuple[list, list, list, list]] = defaultdict(lambda: ([], [], [], []))
         self.texts: dict[str, tuple[list, list, list, list]] = defaultdict(lambda: ([], [], [], []))
+        self.scalar_columns: dict[str, list[tuple]] = defaultdict(list)
+        self.pose_columns: dict[str, list[tuple]] = defaultdict(list)
 
     def scalar(self, path: str, at: Instant, value: float) -> None:
         steps, times, values = self.scalars[path]
@@ -136,15 +223,42 @@ class _Rows:
         texts.append(text)
         levels.append(level)
 
+    def scalar_column(self, path: str, steps: np.ndarray, times_us: np.ndarray, values: np.ndarray) -> None:
+        """Many rows of one scalar entity at once."""
+        self.scalar_columns[path].append((steps, times_us, values))
+
+    def pose_column(self, path: str, steps: np.ndarray, times_us: np.ndarray, translations: np.ndarray,
+                    quaternions: np.ndarray) -> None:
+        """Many rows of one transform entity at once (N x 3 translations, N x 4 quaternions)."""
+        self.pose_columns[path].append((steps, times_us, translations, quaternions))
+
     def send(self, recording: rr.RecordingStream) -> None:
         """One send_columns per entity."""
-        for path, (steps, times, values) in self.scalars.items():
+        for path in {**self.scalars, **self.scalar_columns}:
+            steps, times, values = _joined(self.scalars.get(path), self.scalar_columns.get(path, []), 3)
             recording.send_columns(path, _indexes(steps, times), rr.Scalars.columns(scalars=values))
-        for path, (steps, times, translations, quaternions) in self.poses.items():
+        for path in {**self.poses, **self.pose_columns}:
+            steps, times, translations, quaternions = _joined(self.poses.get(path), self.pose_columns.get(path, []), 4)
             recording.send_columns(path, _indexes(steps, times),
                                    rr.Transform3D.columns(translation=translations, quaternion=quaternions))
         for path, (steps, times, texts, levels) in self.texts.items():
             recording.send_columns(path, _indexes(steps, times), rr.TextLog.columns(text=texts, level=levels))
+
+
+def _joined(rows: tuple | None, pieces: list[tuple], width: int) -> list[np.ndarray]:
+    """Row-wise lists followed by column pieces, joined field by field."""
+    parts = ([tuple(np.asarray(field) for field in rows)] if rows and rows[0] else []) + pieces
+    if len(parts) == 1:
+        return list(parts[0])
+    return [np.concatenate([part[k] for part in parts]) for k in range(width)]
+
+
+def quaternions_about(axis: int, angles_rad: np.ndarray) -> np.ndarray:
+    """quaternion_about for a column of angles: N x 4 (numpy's sin and cos: within an ulp of it)."""
+    q = np.zeros((len(angles_rad), 4))
+    q[:, axis] = np.sin(angles_rad / 2)
+    q[:, 3] = np.cos(angles_rad / 2)
+    return q
 
 
 def _indexes(steps: list[int], times_us: list[int]) -> list[rr.TimeColumn]:
@@ -187,12 +301,77 @@ class RerunLogger:
             self.frames_logged += 1
         rows.send(self.recording)
 
+    def log_intact_frames(self, frames: Iterable[bytes]) -> None:
+        """Log a batch of frames already known intact (TlogReader.frames) like log_frames, with
+        the same rows, but the frequent messages decoded and converted column-wise: many times
+        faster for a whole recording."""
+        rows, columns, state_poses = _Rows(), {}, []
+        classes, period_us = self.dialect.mavlink_map, self.period_us
+        for frame in frames:
+            v2 = frame[0] == MAVLINK2_STX
+            message_class = classes[frame[7] | frame[8] << 8 | frame[9] << 16 if v2 else frame[5]]
+            name = message_class.msgname
+            column = columns.get(name)
+            if column is None:
+                if name not in SCALAR_FIELDS or message_class.ordered_fieldnames[0] != "time_usec":
+                    self._log_one(frame, rows)
+                    period_us = self.period_us       # a PARAM_VALUE may have set LOOP_MS
+                    continue
+                column = columns[name] = _Column(message_class)
+            payload = payload_of(frame, column.full_bytes)
+            time_us = int.from_bytes(payload[:8], "little")
+            column.payloads.append(payload)
+            column.steps.append(time_us // period_us)
+            column.times_us.append(time_us)
+            if name == "BALANCE_STATE":
+                self.has_state = True
+                if not self.has_truth:
+                    state_poses.append(len(column.payloads) - 1)
+            elif name == "PLANT_TRUTH":
+                self.has_truth = True
+            self.time_us = time_us
+        self.frames_logged += sum(len(c.payloads) for c in columns.values())
+        self._log_columns(columns, state_poses, rows)
+        rows.send(self.recording)
+
+    def _log_one(self, frame: bytes, rows: _Rows) -> None:
+        msg = decode_frame(self._parser, frame)
+        handler = self._handlers.get(msg.get_type())
+        if handler is not None:
+            handler(msg, self._instant(msg), rows)
+        self.frames_logged += 1
+
+    def _log_columns(self, columns: dict[str, _Column], state_poses: list[int], rows: _Rows) -> None:
+        for name, column in columns.items():
+            values = column.values()
+            steps, times = np.asarray(column.steps), np.asarray(column.times_us)
+            for path, field_name, how in SCALAR_FIELDS[name]:
+                rows.scalar_column(path, steps, times, _convert_column(values[field_name], how))
+            if name == "BALANCE_STATE" and state_poses:
+                estimates = values["estimate"].astype(np.float64).tolist()
+                for i in state_poses:
+                    self._pose_from_pitch(Instant(column.steps[i], column.times_us[i]), estimates[i], rows)
+            if name == "PLANT_TRUTH":
+                self._truth_pose_columns(values, steps, times, rows)
+
+    @staticmethod
+    def _truth_pose_columns(values: np.ndarray, steps: np.ndarray, times: np.ndarray, rows: _Rows) -> None:
+        """truth_poses for a column of PLANT_TRUTH payloads."""
+        count = len(values)
+        f64 = {name: values[name].astype(np.float64) for name in
+               ("x", "y", "yaw", "pitch", "wheel_angle_left", "wheel_angle_right")}
+        robot = np.column_stack([f64["x"], f64["y"], np.full(count, WHEEL_RADIUS_M)])
+        rows.pose_column(ROBOT, steps, times, robot, quaternions_about(2, f64["yaw"]))
+        rows.pose_column(CHASSIS, steps, times, np.zeros((count, 3)), quaternions_about(1, f64["pitch"]))
+        for side in ("left", "right"):
+            hub = np.tile([0.0, WHEEL_OFFSET_M[side], 0.0], (count, 1))
+            rows.pose_column(WHEELS[side], steps, times, hub, quaternions_about(1, f64[f"wheel_angle_{side}"]))
+
     def _decode(self, frame: bytes):
-        try:
-            return self._parser.decode(bytearray(frame))
-        except self.dialect.MAVError:
+        msg = decode_frame(self._parser, frame)
+        if msg is None:
             self.bad_frames += 1
-            return None
+        return msg
 
     def _instant(self, msg) -> Instant:
         """The message's own time if it has one (else the latest seen) and its step."""
@@ -204,40 +383,29 @@ class RerunLogger:
         return Instant(self.time_us // self.period_us, self.time_us)
 
     # -- one handler per message type ----------------------------------------------------
+    @staticmethod
+    def _scalars(msg, at: Instant, rows: _Rows) -> None:
+        for path, name, how in SCALAR_FIELDS[msg.get_type()]:
+            rows.scalar(path, at, _convert(getattr(msg, name), how))
+
     def _plant_truth(self, msg, at: Instant, rows: _Rows) -> None:
         self.has_truth = True
-        rows.scalar("pitch_deg/truth", at, math.degrees(msg.pitch))
-        rows.pose(ROBOT, at, [msg.x, msg.y, WHEEL_RADIUS_M], quaternion_about(2, msg.yaw))
-        rows.pose(CHASSIS, at, [0.0, 0.0, 0.0], quaternion_about(1, msg.pitch))
-        for side, angle_rad in (("left", msg.wheel_angle_left), ("right", msg.wheel_angle_right)):
-            rows.pose(WHEELS[side], at, [0.0, WHEEL_OFFSET_M[side], 0.0], quaternion_about(1, angle_rad))
+        self._scalars(msg, at, rows)
+        for path, translation, quaternion in truth_poses(msg.x, msg.y, msg.yaw, msg.pitch,
+                                                         msg.wheel_angle_left, msg.wheel_angle_right):
+            rows.pose(path, at, translation, quaternion)
 
     def _balance_state(self, msg, at: Instant, rows: _Rows) -> None:
         self.has_state = True
-        rows.scalar("pitch_deg/estimate", at, math.degrees(msg.estimate))
-        rows.scalar("pitch_deg/accel", at, math.degrees(msg.accel_angle))
-        rows.scalar("rate_deg_s/gyro", at, math.degrees(msg.gyro_rate))
-        rows.scalar("rate_deg_s/bias", at, math.degrees(msg.bias))
-        rows.scalar("filter/variance_rad2", at, msg.uncertainty)
-        rows.scalar("filter/std_deg", at, std_deg(msg.uncertainty))
-        for term in ("p", "i", "d"):
-            rows.scalar(f"pid/{term}", at, getattr(msg, f"{term}_term"))
-        rows.scalar("pid/output", at, msg.output)
-        rows.scalar("firmware/step_us", at, msg.step_us)
-        rows.scalar("firmware/stack_free_bytes", at, msg.stack_free)
-        rows.scalar("firmware/state_flags", at, msg.flags)
+        self._scalars(msg, at, rows)
         if not self.has_truth:
             self._pose_from_pitch(at, msg.estimate, rows)
 
     def _actuator(self, msg, at: Instant, rows: _Rows) -> None:
-        rows.scalar("pwm/left", at, msg.pwm_left)
-        rows.scalar("pwm/right", at, msg.pwm_right)
-        rows.scalar("firmware/actuator_flags", at, msg.flags)
+        self._scalars(msg, at, rows)
 
     def _raw_imu(self, msg, at: Instant, rows: _Rows) -> None:
-        for axis in "xyz":
-            rows.scalar(f"imu_counts/accel_{axis}", at, getattr(msg, f"{axis}acc"))
-            rows.scalar(f"imu_counts/gyro_{axis}", at, getattr(msg, f"{axis}gyro"))
+        self._scalars(msg, at, rows)
 
     def _attitude(self, msg, at: Instant, rows: _Rows) -> None:
         rows.scalar("pitch_deg/attitude", at, math.degrees(msg.pitch))

@@ -2,22 +2,12 @@
 from __future__ import annotations
 
 import os
-import tty
 
 import pytest
 
 from bench.errors import HandshakeError, LinkError
 from bench.link import SerialLink, open_link
 from bench.mav import Mav
-
-
-@pytest.fixture
-def pty_pair():
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    yield master, os.ttyname(slave)
-    os.close(master)
-    os.close(slave)
 
 
 def test_missing_device_is_a_clear_error():
