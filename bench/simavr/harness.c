@@ -102,6 +102,7 @@ typedef struct harness {
 	unsigned motor_duty_max;   /* largest duty (0..255) seen on either motor PWM pin */
 	int lockstep_silent;       /* the bench outwaited the lockstep grace: time runs on */
 	uint64_t *profile_cycles;  /* --profile: awake cycles per flash word (NULL when off) */
+	unsigned frame_left;       /* output bytes until the MAVLink v2 frame being sent ends (0: none) */
 } harness_t;
 
 enum { WOKE_INPUT = 1, WOKE_SIGNAL = 2 };
@@ -339,7 +340,24 @@ static void feed_uart(harness_t *h)
 	}
 }
 
-/* UART_IRQ_OUTPUT: the firmware wrote a byte to UDR0. */
+/* Follows the MAVLink v2 framing of the output (start byte, length, 12 bytes around the
+ * payload, 13 more if signed); returns 1 at the last byte of a frame. Only a hint for when to
+ * flush: bytes that are not MAVLink just go out at the next service. */
+static int frame_ends(harness_t *h, uint8_t byte)
+{
+	if (h->frame_left == 0) {
+		h->frame_left = byte == 0xFD ? 0xFFFFu : 0;	/* a start: the length byte comes next */
+		return 0;
+	}
+	if (h->frame_left == 0xFFFFu) {
+		h->frame_left = 12u + byte - 1u;	/* left after the length byte, unsigned frames */
+		return 0;
+	}
+	return --h->frame_left == 0;
+}
+
+/* UART_IRQ_OUTPUT: the firmware wrote a byte to UDR0. A frame's last byte goes to the pty at
+ * once, so the bench can act on a reply while the firmware sends the next one. */
 static void on_uart_output(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
@@ -347,6 +365,8 @@ static void on_uart_output(avr_irq_t *irq, uint32_t value, void *param)
 	uint8_t byte = (uint8_t)value;
 	if (bq_push(&h->link.to_host, &byte, 1) < 0)
 		h->out_of_memory = 1;
+	if (frame_ends(h, byte) && h->link.slave_open)
+		ptylink_flush(&h->link);
 }
 
 /* UART_IRQ_OUT_XON: the receive FIFO is empty and reception enabled: feed it. */

@@ -201,6 +201,9 @@ static void hil_enter(void)
 static void hil_leave(void)
 {
     next_heartbeat_ms = hal_time_ms();
+    /* Release the millis tick while still in HIL: dispatch_next's release comes after the
+     * switch, where it is a no-op, and normal mode then had no clock (found by firmware/fuzz). */
+    hal_hold_clock_tick(false);
     hal_select(HAL_BACKEND_AVR);
     balance_init(&balance, &params);
     hil_mode = false;
@@ -215,6 +218,9 @@ static void hil_check_timeout(uint32_t now_ms)
         hil_link_lost = true;
         hal_motor_write(0, 0);
         say(MAV_SEVERITY_CRITICAL, PSTR("HIL timeout: no sample, motors off"));
+        /* the own clock's HEARTBEAT takes over: one now, then 1 Hz (its schedule stood still
+         * in HIL mode, so without this every second missed since HIL entry came at once) */
+        next_heartbeat_ms = now_ms;
     }
 }
 
@@ -373,9 +379,14 @@ static uint8_t command_storage(float action)
     return MAV_RESULT_ACCEPTED;
 }
 
+/* MAV_CMD_DO_SET_MODE: param1 is the base mode, MAV_MODE_FLAG bits, an integer 0..255;
+ * anything else (NaN, negative, fractional, larger) is refused, never converted. */
 static uint8_t command_set_mode(float base_mode)
 {
-    bool want_hil = ((uint32_t)base_mode & MAV_MODE_FLAG_HIL_ENABLED) != 0;
+    if (!(base_mode >= 0.0f && base_mode <= 255.0f) || base_mode != (float)(uint8_t)base_mode) {
+        return MAV_RESULT_DENIED;
+    }
+    bool want_hil = ((uint8_t)base_mode & MAV_MODE_FLAG_HIL_ENABLED) != 0;
     if (want_hil && !hil_mode) {
         hil_enter();
     } else if (!want_hil && hil_mode) {

@@ -75,6 +75,9 @@ static inline __attribute__((always_inline)) void hal_sleep_cli(void)
 {
     __asm__ volatile("sei\n\tsleep\n\tcli" ::: "memory");
 }
+/* The millis tick count's low byte (Timer0 overflows, one every 1.024 ms): a cheap clock
+ * for waits. */
+uint8_t hal_ticks(void);
 /* Bytes of stack never used since boot (the painted stack's high-water mark). */
 uint16_t hal_stack_free(void);
 /* Reset the chip through the watchdog. */

@@ -258,11 +258,16 @@ extern "C" volatile unsigned long timer0_overflow_count; /* Arduino core: Timer0
  * straight back to sleep on those keeps the main loop's checks off every byte (on a
  * lockstep step that was a third of the CPU's cycles). `sei` then `sleep` runs the sleep
  * before any interrupt, so an event after the check still wakes the CPU. */
+uint8_t hal_ticks(void)
+{
+    return (uint8_t)timer0_overflow_count; /* one byte: no need to hold interrupts off */
+}
+
 void hal_idle(void)
 {
-    uint8_t tick = (uint8_t)timer0_overflow_count;
+    uint8_t tick = hal_ticks();
     cli();
-    while (!link_rx_waiting() && (uint8_t)timer0_overflow_count == tick) {
+    while (!link_rx_waiting() && hal_ticks() == tick) {
         sei();
         sleep_cpu();
         cli();

@@ -185,14 +185,9 @@ static inline __attribute__((always_inline)) void rx_trailer_byte(uint8_t state,
 }
 
 /* A received byte in a state the fast path leaves to C (idle, length, flags, last id
- * byte, checksum, skipped bytes): the C half of the framer, entered by a jump from
- * USART_RX_vect. An interrupt handler of its own (gcc's `signal` prologue, which
- * saves only the registers used: no calls in here); the name starts with __vector only
- * to tell gcc that this is meant. */
-extern "C" void __vector_usart_rx_framer(void) __attribute__((signal, used));
-void __vector_usart_rx_framer(void)
+ * byte, checksum, skipped bytes): the C half of the framer. */
+static inline __attribute__((always_inline)) void rx_framer_byte(uint8_t byte)
 {
-    uint8_t byte = UDR0;
     rx_bytes = rx_bytes + 1;
     uint8_t state = rx_state;
     if (state == FRAME_IDLE) {
@@ -202,6 +197,16 @@ void __vector_usart_rx_framer(void)
     } else {
         rx_trailer_byte(state, byte);
     }
+}
+
+#ifdef __AVR__ /* the interrupt entry points; the host fuzz build (firmware/fuzz) has a C stand-in */
+/* The C framer's interrupt entry, reached by a jump from USART_RX_vect. An interrupt
+ * handler of its own (gcc's `signal` prologue, which saves only the registers used: no
+ * calls in here); the name starts with __vector only to tell gcc that this is meant. */
+extern "C" void __vector_usart_rx_framer(void) __attribute__((signal, used));
+void __vector_usart_rx_framer(void)
+{
+    rx_framer_byte(UDR0);
 }
 
 /* A received byte. Payload bytes and the plain header bytes (COMPAT to MSGID1), 26 of
@@ -290,6 +295,7 @@ ISR(USART_RX_vect, ISR_NAKED)
           [header] "i"(rx_header), [udr] "n"(_SFR_MEM_ADDR(UDR0)), [payload] "M"(FRAME_PAYLOAD),
           [crc0] "M"(FRAME_CRC0), [compat] "M"(FRAME_COMPAT), [msgid2] "M"(FRAME_MSGID2), [mask] "M"(RX_MASK));
 }
+#endif /* __AVR__ */
 
 /* A record taken from the ring: its table index, sender and payload position. */
 typedef struct {
@@ -434,25 +440,38 @@ static void dispatch_next(void)
     record_release(&r);
 }
 
-/* Timer0 wakes the CPU every 1.024 ms: this many wakes without a byte end the wait for a frame. */
+/* Millis ticks (Timer0, 1.024 ms) without a byte after which a frame being received is
+ * given up: no sender pauses 20 ms inside a frame, and a cut-off frame would otherwise hold
+ * the main loop and swallow the start of the next frame, however much later it comes. */
+#define FRAME_QUIET_TICKS 20
+/* Wakes without a byte (the tick, the transmitter) after which the wait returns to the main
+ * loop, the frame still pending, so that the loop's own work is not held up. */
 #define FRAME_WAIT_WAKES 20
 
-/* Sleep while a frame is coming in, until it is committed, dropped, or quiet for about
- * 20 ms. Every received byte wakes the CPU, so this loop is kept to a few instructions. */
+static uint8_t wait_seen_bytes;   /* rx_bytes when wait_for_frame last looked */
+static uint8_t wait_byte_tick;    /* the millis tick of the last byte it saw arrive */
+
+/* Sleep while a frame is coming in, until it is committed or dropped, or FRAME_WAIT_WAKES
+ * wakes pass without a byte; by then, if no byte has come for FRAME_QUIET_TICKS (also over
+ * earlier waits), the partial frame is dropped (counted as an error). Every received byte
+ * wakes the CPU, so the loop is kept to a few instructions a byte. */
 static void wait_for_frame(void)
 {
     uint8_t quiet_wakes = 0;
-    uint8_t seen_bytes = rx_bytes;
     cli();
     while (rx_head == rx_tail && rx_state != FRAME_IDLE) {
-        hal_sleep_cli();
         uint8_t now_bytes = rx_bytes;
-        if (now_bytes != seen_bytes) {
-            seen_bytes = now_bytes;
+        if (now_bytes != wait_seen_bytes) {
+            wait_seen_bytes = now_bytes;
+            wait_byte_tick = hal_ticks();
             quiet_wakes = 0;
-        } else if (++quiet_wakes == FRAME_WAIT_WAKES) {
+        } else if (++quiet_wakes > FRAME_WAIT_WAKES) {
+            if ((uint8_t)(hal_ticks() - wait_byte_tick) >= FRAME_QUIET_TICKS) {
+                rx_drop(&rx_errors); /* quiet for 20 ms: the sender stopped mid-frame */
+            }
             break;
         }
+        hal_sleep_cli();
     }
     sei();
 }

@@ -88,6 +88,29 @@ def test_leaving_hil_mode_stops_replies(mav: Mav):
     assert mav.recv_match(["BALANCE_ACTUATOR"], 0.5) is None, "firmware still answering after leaving HIL mode"
 
 
+def test_the_own_clock_runs_again_after_leaving_hil_mode(mav: Mav):
+    """Found by firmware/fuzz: leaving HIL mode inside a message left the millis tick masked."""
+    mav.set_hil(True)
+    for n in range(1, 11):
+        mav.send_hil_imu(n * STEP_US, (0, 0, G_COUNTS), (0, 0, 0))
+        assert mav.recv_match(["BALANCE_STATE"], 2.0) is not None, f"no BALANCE_STATE for sample {n}"
+    mav.set_hil(False)
+    mav.drain(0.02)
+    start = time.monotonic()
+    beats = []
+    while time.monotonic() - start < 2.6:
+        if mav.recv_match(["HEARTBEAT"], 0.1) is not None:
+            beats.append(round(time.monotonic() - start, 2))
+    assert len(beats) >= 2, f"normal mode's HEARTBEAT stopped after leaving HIL mode: {beats} in 2.6 s"
+
+
+def test_a_mode_that_is_no_integer_base_mode_is_refused(mav: Mav):
+    d = mav.dialect
+    for mode in (float("nan"), -1.0, 0.5, 256.0, 1e10):
+        result = mav.command(d.MAV_CMD_DO_SET_MODE, mode)
+        assert result == d.MAV_RESULT_DENIED, f"DO_SET_MODE {mode}: MAV_RESULT {result}, expected DENIED"
+
+
 def test_each_sample_gets_one_reply_then_its_state(mav: Mav):
     mav.set_hil(True)
     for n in range(1, 51):
@@ -158,6 +181,26 @@ def test_silent_bench_trips_the_hil_timeout(mav: Mav):
     reply, _ = step(mav, 2 * STEP_US)
     assert reply.flags & d.BALANCE_STATUS_FAILSAFE_LINK, f"reply after the timeout lacks FAILSAFE_LINK: {reply.flags:#x}"
     assert (reply.pwm_left, reply.pwm_right) == (0, 0), "motors driven in the step that reported the timeout"
+
+
+def test_heartbeat_goes_on_at_1_hz_after_the_hil_timeout(mav: Mav):
+    """After the timeout the firmware's own clock sends HEARTBEAT: one at once, then one a second."""
+    # 600 steps first, so that a schedule left standing since HIL entry would be seconds behind
+    mav.set_hil(True)
+    for n in range(1, 601):
+        mav.send_hil_imu(n * STEP_US, (0, 0, G_COUNTS), (0, 0, 0))
+        assert mav.recv_match(["BALANCE_STATE"], 2.0) is not None, f"no BALANCE_STATE for sample {n}"
+    mav.drain(0.02)
+    assert mav.recv_match(["STATUSTEXT"], 3.0, condition=lambda m: "HIL timeout" in m.text) is not None, (
+        "no HIL timeout STATUSTEXT after the silence")
+    start = time.monotonic()
+    beats = []
+    while time.monotonic() - start < 2.2:
+        if mav.recv_match(["HEARTBEAT"], 0.1) is not None:
+            beats.append(time.monotonic() - start)
+    gaps = [b - a for a, b in zip(beats, beats[1:])]
+    assert beats and beats[0] < 0.1, f"no HEARTBEAT right after the HIL timeout: first at {beats[:1]} s"
+    assert len(beats) >= 2 and min(gaps) > 0.9, f"HEARTBEATs after the timeout not at 1 Hz: at {beats} s"
 
 
 def test_busy_bench_does_not_trip_the_hil_timeout(mav: Mav):
