@@ -58,6 +58,21 @@ def test_a_disarmed_injector_passes_everything_until_armed():
     assert link.read(100, 0.1) == b"", "an armed injector with lost=1 let bytes through"
 
 
+def test_a_delay_holds_every_byte_for_its_time():
+    import time
+
+    link = FaultyLink(SerialLink("loop://"), LinkFaults(delay_s=0.15))
+    started = time.monotonic()
+    link.write(b"late")
+    assert link.read(10, 0.05) == b"", "a delayed byte arrived early"
+    data = b""
+    while len(data) < 4 and time.monotonic() - started < 2.0:
+        data += link.read(10, 0.1)
+    waited = time.monotonic() - started
+    # loop:// sends the bytes straight back: delayed on the way out and again on the way in
+    assert data == b"late" and 0.3 <= waited < 0.8, f"got {data!r} after {waited:.2f} s, expected 0.3 s"
+
+
 def test_a_stall_holds_everything_for_its_time():
     link = FaultyLink(SerialLink("loop://"), LinkFaults(stall_at_write=2, stall_s=0.3))
     link.write(b"a")
