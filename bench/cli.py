@@ -139,6 +139,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
                     overrides=dict(args.set or []), seed=args.seed, record=record, link_faults=_link_faults(args),
+                    spin_s=max(0.0, args.spin_us) * 1e-6,
                     taps=(view.tap,) if view is not None else ())
     progress = _progress_bar if sys.stderr.isatty() and not args.json else None
     with view or contextlib.nullcontext():
@@ -279,6 +280,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
                            "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
     ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
+    ride.add_argument("--spin-us", type=float, default=500.0,
+                      help="poll the link this many microseconds before sleeping on it (default 500; 0 when the "
+                           "cores are shared with other jobs)")
     ride.add_argument("--json", action="store_true", help="print exactly one JSON object")
     _add_viewer_options(ride, ports=False)
     ride.set_defaults(func=cmd_ride)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import errno
 import os
 import select
+import time
 from abc import ABC, abstractmethod
 from pathlib import Path
 
@@ -60,9 +61,11 @@ def _explain_open_failure(url: str, exc: Exception) -> str:
 class SerialLink(Link):
     """A serial device path or pyserial URL, opened with serial.serial_for_url."""
 
-    def __init__(self, url: str, baud: int = DEFAULT_BAUD):
+    def __init__(self, url: str, baud: int = DEFAULT_BAUD, spin_s: float = 0.0):
         self.name = url
         self.baud = baud
+        self.spin_s = spin_s   # poll this long before sleeping on the device (see _read_fd)
+        self.polled_s = 0.0    # time spent polling so far: waiting, though on a busy CPU
         exclusive = {"exclusive": True} if _is_device_path(url) else {}
         try:
             self._port = serial.serial_for_url(url, baudrate=baud, timeout=0, **exclusive)
@@ -79,9 +82,15 @@ class SerialLink(Link):
             raise LinkError(f"reading from {self.name} failed: {exc} (device unplugged or firmware gone?)") from exc
 
     def _read_fd(self, max_bytes: int, timeout_s: float) -> bytes:
-        """A device's file descriptor: one select and one read, the port's settings untouched.
-        (pyserial's timed read re-applies every termios setting on each timeout change: on a
-        pty that was 200 us of a 10 ms lockstep step.)"""
+        """A device's file descriptor: reads polled for up to spin_s, then one select and one
+        read, the port's settings untouched. (pyserial's timed read re-applies every termios
+        setting on each timeout change: on a pty that was 200 us of a 10 ms lockstep step.
+        Polling saves the wake-up from select, 10-15 % of a lockstep ride on this VM, at the
+        price of a busy core while waiting.)"""
+        if self.spin_s > 0:
+            data = self._poll_fd(max_bytes, min(timeout_s, self.spin_s))
+            if data:
+                return data
         ready, _, _ = select.select([self._fd], [], [], timeout_s)
         if not ready:
             return b""
@@ -92,6 +101,22 @@ class SerialLink(Link):
         if not data:
             raise OSError("end of file (the other side closed the device)")
         return data
+
+    def _poll_fd(self, max_bytes: int, duration_s: float) -> bytes:
+        """Reads for up to duration_s; the first data, or b"" if none came. (pyserial leaves a
+        tty with VMIN = VTIME = 0, so a read of nothing returns at once, empty; a hang-up is
+        then found by the select that follows.)"""
+        start = time.perf_counter()
+        end = start + duration_s
+        while True:
+            try:
+                data = os.read(self._fd, max_bytes)
+            except BlockingIOError:
+                data = b""
+            now = time.perf_counter()
+            if data or now >= end:
+                self.polled_s += now - start
+                return data
 
     def _read_pyserial(self, max_bytes: int, timeout_s: float) -> bytes:
         """A pyserial URL without a file descriptor (loop://, socket://...)."""
@@ -135,10 +160,10 @@ def _is_device_path(target: str) -> bool:
 class SimLink(SerialLink):
     """The firmware running in the simavr harness; its pty is opened as a serial device."""
 
-    def __init__(self, harness, baud: int = DEFAULT_BAUD):
+    def __init__(self, harness, baud: int = DEFAULT_BAUD, spin_s: float = 0.0):
         self.harness = harness
         try:
-            super().__init__(str(harness.pty_path), baud)
+            super().__init__(str(harness.pty_path), baud, spin_s)
         except LinkError:
             harness.stop()
             raise
@@ -150,15 +175,17 @@ class SimLink(SerialLink):
             self.harness.stop()
 
 
-def open_link(target: str, *, baud: int = DEFAULT_BAUD, firmware: Path | str | None = None, **sim_options) -> Link:
-    """Open the transport that `target` names: `sim`, a device path, or a pyserial URL."""
+def open_link(target: str, *, baud: int = DEFAULT_BAUD, firmware: Path | str | None = None, spin_s: float = 0.0,
+              **sim_options) -> Link:
+    """Open the transport that `target` names: `sim`, a device path, or a pyserial URL;
+    spin_s: poll a device this long before sleeping on it (SerialLink)."""
     if target == "sim":
         from bench.sim import SimHarness, build_firmware
 
         # no ELF named: the checkout's own firmware, rebuilt when stale
         harness = SimHarness(Path(firmware) if firmware else build_firmware(baud), **sim_options)
         harness.start()
-        return SimLink(harness, baud)
+        return SimLink(harness, baud, spin_s)
     if _is_device_path(target) and not os.path.exists(target):
         raise LinkError(_explain_open_failure(target, FileNotFoundError(errno.ENOENT, "No such file")))
-    return SerialLink(target, baud)
+    return SerialLink(target, baud, spin_s)

@@ -57,8 +57,9 @@ class LoopFigures:
     steps: int
     sim_s: float
     wall_s: float
-    bench_cpu_s: float      # the bench process, plant included
+    bench_cpu_s: float      # the bench process, plant and link polling included
     plant_s: float = 0.0    # wall time inside Plant.step
+    polled_s: float = 0.0   # the bench's CPU time spent polling the link for a reply (waiting)
     harness_cpu_s: float = 0.0
     bytes_to_host: int = 0
     bytes_to_avr: int = 0
@@ -76,8 +77,9 @@ class LoopFigures:
     def split_us(self) -> dict[str, float]:
         """Per step: plant, the bench's own work, waiting for the firmware; and the emulation's CPU."""
         per = 1e6 / self.steps
-        return {"plant": self.plant_s * per, "bench": (self.bench_cpu_s - self.plant_s) * per,
-                "wait": (self.wall_s - self.bench_cpu_s) * per, "emulation_cpu": self.harness_cpu_s * per}
+        work_s = self.bench_cpu_s - self.polled_s
+        return {"plant": self.plant_s * per, "bench": (work_s - self.plant_s) * per,
+                "wait": (self.wall_s - work_s) * per, "emulation_cpu": self.harness_cpu_s * per}
 
 
 class TimedPlant:
@@ -121,19 +123,21 @@ def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPl
     plant = TimedPlant(plant_for(spec, scenario))
     recorder = Recorder(spec.record) if spec.record else None
     try:
-        with open_link("sim", baud=spec.baud, firmware=spec.firmware) as link:
+        with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
             runner = LockstepRunner(Mav(link), plant, recorder=recorder)
             params = runner.boot({**scenario.params, **spec.overrides})
-            before, cpu_before = link.harness.stats(), link.harness.cpu_seconds()
+            before, cpu_before, polled = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
             wall, cpu = time.perf_counter(), time.process_time()
             runner.run(duration_s)
             wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
             harness_cpu, to_host, to_avr = _stats_delta(link.harness, before, cpu_before)
+            polled = link.polled_s - polled
     finally:
         if recorder is not None:
             recorder.close()
     steps = len(plant.pwm)
-    figures = LoopFigures(steps, steps * params["LOOP_MS"] / 1000, wall, cpu, plant.spent_s, harness_cpu, to_host, to_avr)
+    figures = LoopFigures(steps, steps * params["LOOP_MS"] / 1000, wall, cpu, plant.spent_s, polled, harness_cpu,
+                          to_host, to_avr)
     return figures, plant, params
 
 
@@ -154,10 +158,10 @@ def plant_alone(spec: RideSpec, trajectory: TimedPlant, dt_s: float) -> LoopFigu
 
 def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], period_us: int) -> LoopFigures:
     """The firmware in lockstep with a canned stream of IMU samples, no plant and no recording."""
-    with open_link("sim", baud=spec.baud, firmware=spec.firmware) as link:
+    with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
         mav, telemetry = Mav(link), []
         boot_hil(mav, overrides, telemetry)
-        before, cpu_before = link.harness.stats(), link.harness.cpu_seconds()
+        before, cpu_before, polled = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
         wall, cpu = time.perf_counter(), time.process_time()
         for n, sample in enumerate(samples):
             time_us = n * period_us
@@ -166,7 +170,9 @@ def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], p
             step_replies(mav, n, time_us, 2.0, telemetry)
         wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
         harness_cpu, to_host, to_avr = _stats_delta(link.harness, before, cpu_before)
-    return LoopFigures(len(samples), len(samples) * period_us / 1e6, wall, cpu, 0.0, harness_cpu, to_host, to_avr)
+        polled = link.polled_s - polled
+    return LoopFigures(len(samples), len(samples) * period_us / 1e6, wall, cpu, 0.0, polled, harness_cpu,
+                       to_host, to_avr)
 
 
 def link_utilisation(bytes_per_step: float, baud: int, period_s: float,

@@ -11,6 +11,7 @@ are removed. Tests marked `hardware` need a real board and are skipped on sim.
 """
 from __future__ import annotations
 
+import os
 import re
 import shutil
 from dataclasses import dataclass
@@ -54,6 +55,14 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     for item in items:
         if "hardware" in item.keywords:
             item.add_marker(skip)
+
+
+def _spin_s() -> float:
+    """Link polling for rides: off under pytest-xdist, whose workers share the cores (a
+    polling ride would take its harness's core), else the ride default."""
+    from bench.ride import DEFAULT_SPIN_S
+
+    return 0.0 if os.environ.get("PYTEST_XDIST_WORKER") else DEFAULT_SPIN_S
 
 
 @pytest.fixture(scope="session")
@@ -125,6 +134,7 @@ def hil(request, bench_target: BenchTarget, firmware: Path | None):
              overrides: dict[str, float] | None = None, seed: int = 1, **more):
         record = folder / f"{len(request.node.hil_recordings)}-{Path(scenario).stem}-{Path(robot).stem}.tlog"
         request.node.hil_recordings.append(record)
+        more.setdefault("spin_s", _spin_s())
         spec = RideSpec(target=bench_target.target, baud=bench_target.baud, firmware=firmware, robot=robot,
                         scenario=scenario, duration_s=duration_s, overrides=dict(overrides or {}), seed=seed,
                         record=record, **more)

@@ -18,6 +18,10 @@ from bench.runner import FAULTY_REPLY_TIMEOUT_S, LockstepRunner, Recorder, RideE
 from bench.scenario import Scenario, load_scenario
 
 DEFAULT_DURATION_S = 10.0
+# A ride polls the link for up to this long before sleeping on it: the firmware answers a
+# sample within about a millisecond, and the wake-up from a sleep costs 10-15 % of the
+# ride on this VM. It keeps a core busy meanwhile: parallel test workers turn it off.
+DEFAULT_SPIN_S = 0.0005
 
 
 @dataclass(frozen=True)
@@ -36,6 +40,7 @@ class RideSpec:
     taps: tuple = ()            # extra frame taps (a viewer): (direction, frame) -> None, never blocking
     link_faults: LinkFaults | None = None   # damage to inject into the link (wins over the scenario's)
     reply_timeout_s: float | None = None    # patience per step (default 2 s, 10 s with link faults)
+    spin_s: float = DEFAULT_SPIN_S          # poll the link this long before sleeping on it (0: never)
 
 
 @dataclass
@@ -79,7 +84,7 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
     model = plant_for(spec, scenario)     # before booting: building it takes time
     recorder = Recorder(spec.record) if spec.record else None
     try:
-        with open_link(spec.target, baud=spec.baud, firmware=spec.firmware) as link:
+        with open_link(spec.target, baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
             faults = spec.link_faults or scenario.link_faults
             if faults is not None and faults.active:
                 link = FaultyLink(link, faults).disarm()    # the faults start with the first step
