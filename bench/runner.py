@@ -228,6 +228,7 @@ class LockstepRunner:
             self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
             for sink in self._truth_sinks:
                 sink("tx", frame)
+
         def send() -> None:
             self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
                                   (sample.gyro_x, sample.gyro_y, sample.gyro_z))
