@@ -22,6 +22,7 @@ BENCH_COMPONENT_ID = 190       # MAV_COMP_ID_MISSIONPLANNER
 FIRMWARE_SYSTEM_ID = 1
 FIRMWARE_COMPONENT_ID = 1
 HEARTBEAT_TIMEOUT_S = 5.0
+RETRY_S = 0.25                 # a request without its answer this long is sent again (a lost frame)
 
 Tap = Callable[[str, bytes], None]  # (direction "rx" or "tx", raw frame bytes)
 
@@ -138,49 +139,83 @@ class Mav:
         names = sorted(self.dialect.mavlink_map[i].msgname for i in self.seen_ids if i in self.dialect.mavlink_map)
         return f"{self.bytes_in} bytes, MAVLink messages {', '.join(names)} but no HEARTBEAT from system {FIRMWARE_SYSTEM_ID}"
 
+    # -- requests ------------------------------------------------------------
+    def _ask(self, send: Callable[[], None], types: list[str], condition: Callable[[object], bool],
+             timeout_s: float, keep_others: list | None, retry_s: float | None):
+        """send(), then the first matching message within timeout_s (None without one); with
+        retry_s, send() again each time retry_s passes without it (a lost request or answer)."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            send()
+            left_s = deadline - time.monotonic()
+            wait_s = left_s if retry_s is None else min(retry_s, left_s)
+            msg = self.recv_match(types, max(0.0, wait_s), condition=condition, keep_others=keep_others)
+            if msg is not None or time.monotonic() >= deadline:
+                return msg
+
     # -- parameters ----------------------------------------------------------
     def read_params(self, timeout_s: float = 3.0, keep_others: list | None = None) -> dict[str, float]:
-        """All parameters, by PARAM_REQUEST_LIST; HandshakeError if the list does not come complete."""
-        self.send(self.dialect.MAVLink_param_request_list_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID))
+        """All parameters, by PARAM_REQUEST_LIST; after RETRY_S without a PARAM_VALUE the list,
+        or each missing index, is asked for again. HandshakeError if it is not complete in time."""
+        d = self.dialect
         values: dict[str, float] = {}
+        indexes: set[int] = set()
         count = None
         deadline = time.monotonic() + timeout_s
-        while count is None or len(values) < count:
-            msg = self.recv_match(["PARAM_VALUE"], max(0.0, deadline - time.monotonic()), keep_others=keep_others)
-            if msg is None:
-                raise HandshakeError(f"parameter list from {self.link.name} incomplete: got {len(values)} of "
+        self.send(d.MAVLink_param_request_list_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID))
+        while count is None or len(indexes) < count:
+            left_s = deadline - time.monotonic()
+            if left_s <= 0:
+                raise HandshakeError(f"parameter list from {self.link.name} incomplete: got {len(indexes)} of "
                                      f"{count if count is not None else 'unknown'} within {timeout_s:.1f} s")
+            msg = self.recv_match(["PARAM_VALUE"], min(RETRY_S, left_s), keep_others=keep_others)
+            if msg is None:
+                self._ask_again_for(count, indexes)
+                continue
             count = msg.param_count
             values[msg.param_id] = msg.param_value
+            indexes.add(msg.param_index)
         return values
 
-    def set_param(self, name: str, value: float, timeout_s: float = 1.0, keep_others: list | None = None) -> float:
-        """PARAM_SET, returning the value the firmware echoes (unchanged when it refused)."""
-        param_type = self.dialect.MAV_PARAM_TYPE_REAL32
-        self.send(self.dialect.MAVLink_param_set_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID,
-                                                         name.encode(), float(value), param_type))
-        msg = self.recv_match(["PARAM_VALUE"], timeout_s, condition=lambda m: m.param_id == name,
-                              keep_others=keep_others)
+    def _ask_again_for(self, count: int | None, indexes: set[int]) -> None:
+        d = self.dialect
+        if count is None:
+            self.send(d.MAVLink_param_request_list_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID))
+            return
+        for index in sorted(set(range(count)) - indexes):
+            self.send(d.MAVLink_param_request_read_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID, b"", index))
+
+    def set_param(self, name: str, value: float, timeout_s: float = 3.0, keep_others: list | None = None) -> float:
+        """PARAM_SET (sent again every RETRY_S without an answer), returning the value the
+        firmware echoes (unchanged when it refused)."""
+        d = self.dialect
+        message = d.MAVLink_param_set_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID, name.encode(), float(value),
+                                              d.MAV_PARAM_TYPE_REAL32)
+        msg = self._ask(lambda: self.send(message), ["PARAM_VALUE"], lambda m: m.param_id == name, timeout_s,
+                        keep_others, RETRY_S)
         if msg is None:
             raise HandshakeError(f"no PARAM_VALUE echo for {name} from {self.link.name} within {timeout_s:.1f} s")
         return msg.param_value
 
     # -- commands ------------------------------------------------------------
-    def command(self, command: int, *params: float, timeout_s: float = 1.0) -> int:
-        """COMMAND_LONG to the firmware; returns the MAV_RESULT of its COMMAND_ACK."""
+    def command(self, command: int, *params: float, timeout_s: float = 1.0, retry_s: float | None = None) -> int:
+        """COMMAND_LONG to the firmware; returns the MAV_RESULT of its COMMAND_ACK. With retry_s
+        (only for commands that may run twice) it is sent again each time retry_s passes."""
         values = [float(p) for p in params] + [0.0] * (7 - len(params))
-        self.send(self.dialect.MAVLink_command_long_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID,
-                                                            command, 0, *values))
-        ack = self.recv_match(["COMMAND_ACK"], timeout_s, condition=lambda m: m.command == command)
+        message = self.dialect.MAVLink_command_long_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID,
+                                                            command, 0, *values)
+        ack = self._ask(lambda: self.send(message), ["COMMAND_ACK"], lambda m: m.command == command, timeout_s,
+                        None, retry_s)
         if ack is None:
             raise HandshakeError(f"no COMMAND_ACK for command {command} from {self.link.name} within {timeout_s:.1f} s")
         return ack.result
 
     def set_hil(self, enabled: bool) -> None:
-        """Enter (or leave) HIL mode with MAV_CMD_DO_SET_MODE; HandshakeError unless accepted."""
+        """Enter (or leave) HIL mode with MAV_CMD_DO_SET_MODE (sent again every RETRY_S without
+        an answer: setting a mode twice is harmless); HandshakeError unless accepted."""
         d = self.dialect
         mode = d.MAV_MODE_FLAG_HIL_ENABLED if enabled else 0
-        result = self.command(d.MAV_CMD_DO_SET_MODE, mode)
+        result = self.command(d.MAV_CMD_DO_SET_MODE, mode, timeout_s=3.0, retry_s=RETRY_S)
         if result != d.MAV_RESULT_ACCEPTED:
             raise HandshakeError(f"{self.link.name} refused {'entering' if enabled else 'leaving'} HIL mode "
                                  f"(MAV_RESULT {result})")

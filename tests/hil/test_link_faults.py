@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from bench.faults import LinkFaults
-from bench.runner import RideError
+from bench.faults import FaultyLink, LinkFaults
+from bench.frames import message_id
+from bench.link import open_link
+from bench.mav import Mav
+from bench.runner import RideError, boot_hil
 from bench.tlog import TlogReader
 
 RIDE_S = 1.0
@@ -90,3 +93,20 @@ def test_a_stall_past_the_hil_timeout_trips_the_failsafe_and_is_reported(sim_onl
     assert any("HIL timeout" in t for t in texts), f"the firmware did not say why: {texts}"
     log = faulty.runner.log
     assert log.pwm_left[39] == 0 and log.pwm_right[39] == 0, "the motors ran in the failsafe step"
+
+
+def test_the_boot_handshake_survives_a_damaged_link(sim_only, firmware):
+    """HEARTBEAT, HIL mode, a parameter set and the whole list through 1 % flipped bytes both
+    ways: lost requests and answers are asked for again."""
+    with open_link("sim", firmware=firmware) as link:
+        faulty = FaultyLink(link, LinkFaults(flipped=0.01, seed=8))
+        mav = Mav(faulty)
+        sent: list[int] = []
+        mav.taps.append(lambda direction, frame: sent.append(message_id(frame)) if direction == "tx" else None)
+        params = boot_hil(mav, {"PID_P": 1000.0}, [])
+    damaged = sum(count.get("flipped", 0) for count in faulty.summary().values())
+    asked_again = sent.count(mav.dialect.MAVLINK_MSG_ID_PARAM_REQUEST_READ)
+    print(f"\nboot through 1 % flips: {damaged} bytes flipped, {mav.bad_frames} bad frames, "
+          f"{asked_again} parameters asked for again, {len(sent)} frames sent")
+    assert damaged > 0 and asked_again > 0, "no parameter was lost: the test does not show the recovery"
+    assert len(params) == 17 and params["PID_P"] == 1000.0, f"boot on a damaged link gave {params}"
