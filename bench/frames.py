@@ -11,7 +11,6 @@ import protocol
 MAVLINK1_STX = 0xFE
 MAVLINK2_STX = 0xFD
 MAVLINK2_SIGNED = 0x01
-MAX_FRAME_BYTES = 280  # a signed v2 frame with a 255-byte payload
 
 
 def frame_length(data, at: int) -> int | None:
@@ -55,12 +54,9 @@ def payload_of(frame, full_bytes: int) -> bytes:
 def frame_intact(frame) -> bool:
     """True when a whole frame is of a known id, not too long for it, and its CRC checks:
     what decode_frame accepts, without building the message (for bulk reading)."""
-    if frame[0] == MAVLINK2_STX:
-        message = _message_map().get(frame[7] | frame[8] << 8 | frame[9] << 16)
-        end = len(frame) - (15 if frame[2] & MAVLINK2_SIGNED else 2)
-    else:
-        message = _message_map().get(frame[5])
-        end = len(frame) - 2
+    message = _message_map().get(message_id(frame))
+    signed = frame[0] == MAVLINK2_STX and frame[2] & MAVLINK2_SIGNED
+    end = len(frame) - (15 if signed else 2)
     if message is None or frame[1] > message.unpacker.size:
         return False
     return _crc16()(frame[1:end] + _CRC_EXTRA[message.crc_extra]) == frame[end] | frame[end + 1] << 8

@@ -111,10 +111,22 @@ class TimedPlant:
         return result
 
 
-def _stats_delta(harness, before: dict, cpu_before: float) -> tuple[float, int, int]:
-    after = harness.stats()
-    return (harness.cpu_seconds() - cpu_before, after["bytes_to_host"] - before["bytes_to_host"],
-            after["bytes_to_avr"] - before["bytes_to_avr"])
+class _LinkMeter:
+    """Wall and CPU time, the harness's CPU, the link's bytes and polling, from now to figures()."""
+
+    def __init__(self, link):
+        self.link = link
+        self.stats, self.harness_cpu_s, self.polled_s = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
+        self.wall_s, self.cpu_s = time.perf_counter(), time.process_time()
+
+    def figures(self, steps: int, sim_s: float, plant_s: float = 0.0) -> LoopFigures:
+        """The LoopFigures of what ran since the meter was made."""
+        wall_s, cpu_s = time.perf_counter() - self.wall_s, time.process_time() - self.cpu_s
+        harness, after = self.link.harness, self.link.harness.stats()
+        return LoopFigures(steps, sim_s, wall_s, cpu_s, plant_s, self.link.polled_s - self.polled_s,
+                           harness.cpu_seconds() - self.harness_cpu_s,
+                           after["bytes_to_host"] - self.stats["bytes_to_host"],
+                           after["bytes_to_avr"] - self.stats["bytes_to_avr"])
 
 
 def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPlant, dict[str, float]]:
@@ -126,18 +138,13 @@ def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPl
         with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
             runner = LockstepRunner(Mav(link), plant, recorder=recorder)
             params = runner.boot({**scenario.params, **spec.overrides})
-            before, cpu_before, polled = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
-            wall, cpu = time.perf_counter(), time.process_time()
+            meter = _LinkMeter(link)
             runner.run(duration_s)
-            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-            harness_cpu, to_host, to_avr = _stats_delta(link.harness, before, cpu_before)
-            polled = link.polled_s - polled
+            steps = len(plant.pwm)
+            figures = meter.figures(steps, steps * params["LOOP_MS"] / 1000, plant.spent_s)
     finally:
         if recorder is not None:
             recorder.close()
-    steps = len(plant.pwm)
-    figures = LoopFigures(steps, steps * params["LOOP_MS"] / 1000, wall, cpu, plant.spent_s, polled, harness_cpu,
-                          to_host, to_avr)
     return figures, plant, params
 
 
@@ -161,18 +168,13 @@ def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], p
     with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
         mav, telemetry = Mav(link), []
         boot_hil(mav, overrides, telemetry)
-        before, cpu_before, polled = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
-        wall, cpu = time.perf_counter(), time.process_time()
+        meter = _LinkMeter(link)
         for n, sample in enumerate(samples):
             time_us = n * period_us
             mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
                              (sample.gyro_x, sample.gyro_y, sample.gyro_z))
             step_replies(mav, n, time_us, 2.0, telemetry)
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-        harness_cpu, to_host, to_avr = _stats_delta(link.harness, before, cpu_before)
-        polled = link.polled_s - polled
-    return LoopFigures(len(samples), len(samples) * period_us / 1e6, wall, cpu, 0.0, polled, harness_cpu,
-                       to_host, to_avr)
+        return meter.figures(len(samples), len(samples) * period_us / 1e6)
 
 
 def link_utilisation(bytes_per_step: float, baud: int, period_s: float,
@@ -284,7 +286,7 @@ def suite_seconds(workers: int, paths: tuple[str, ...] = ("tests/hil",)) -> floa
 def tile_recording(source: Path, target: Path, minutes: float) -> tuple[int, float]:
     """Write target as the source recording repeated (stamps shifted) to `minutes` of
     recorded time; returns (records, seconds)."""
-    records = [(r.time_us, bytes(r.msg.get_msgbuf())) for r in TlogReader(source)]
+    records = [(time_us, frame) for _, time_us, frame in TlogReader(source).frames()]
     span_us = records[-1][0] - records[0][0] + 10_000
     copies = max(1, math.ceil(minutes * 60e6 / span_us))
     with TlogWriter(target) as writer:

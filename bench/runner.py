@@ -224,10 +224,7 @@ class LockstepRunner:
         if self.recorder is not None:
             self.recorder.now_us = time_us
         if self._truth_sinks:
-            frame = truth_message(self.mav.dialect, truth, time_us).pack(self._truth_mav)
-            self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
-            for sink in self._truth_sinks:
-                sink("tx", frame)
+            self._emit(truth_message(self.mav.dialect, truth, time_us))
 
         def send() -> None:
             self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
@@ -243,6 +240,18 @@ class LockstepRunner:
             self.failsafes.append({"step": n, "time_s": time_us / 1e6, "reason": "HIL link timeout: motors off"})
         self._mark_faults(n)
         return result
+
+    def _emit(self, msg) -> None:
+        """A frame of the bench's own (component 200) into the recorder and the taps, not the link."""
+        frame = msg.pack(self._truth_mav)
+        self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
+        for sink in self._truth_sinks:
+            sink("tx", frame)
+
+    def _injected(self) -> dict | None:
+        """The fault injector's counts when the link is a FaultyLink, else None."""
+        summary = getattr(self.mav.link, "summary", None)
+        return summary() if summary else None
 
     def resend_s(self) -> float:
         """How long to wait for a reply before sending the sample again. On a clean link
@@ -285,8 +294,7 @@ class LockstepRunner:
     def _mark_faults(self, n: int) -> None:
         """A STATUSTEXT into the recording (and the taps) after a step that saw resends, bad
         frames or injected faults, so a recording says where its link was damaged."""
-        faults = getattr(self.mav.link, "summary", None)
-        now = (self.resends, self.mav.bad_frames, faults() if faults else None)
+        now = (self.resends, self.mav.bad_frames, self._injected())
         if now == self._marked or not self._truth_sinks:
             self._marked = now
             return
@@ -299,17 +307,13 @@ class LockstepRunner:
         text = (f"link step {n}: resent {now[0] - self._marked[0]} bad {now[1] - self._marked[1]} "
                 f"lost {lost} flip {flipped}")
         d = self.mav.dialect
-        frame = d.MAVLink_statustext_message(d.MAV_SEVERITY_NOTICE, text.encode()[:50]).pack(self._truth_mav)
-        self._truth_mav.seq = (self._truth_mav.seq + 1) % 256
-        for sink in self._truth_sinks:
-            sink("tx", frame)
+        self._emit(d.MAVLink_statustext_message(d.MAV_SEVERITY_NOTICE, text.encode()[:50]))
         self._marked = now
 
     def link_report(self) -> dict:
         """Resends, frames that failed their CRC, injected faults and failsafes of the ride so far."""
-        faults = getattr(self.mav.link, "summary", None)
         return {"resends": self.resends, "bad_frames": self.mav.bad_frames,
-                "injected": faults() if faults else None, "failsafes": list(self.failsafes)}
+                "injected": self._injected(), "failsafes": list(self.failsafes)}
 
     def run(self, duration_s: float, progress: Callable[[int, int], None] | None = None) -> bool:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""

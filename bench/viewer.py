@@ -37,7 +37,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 import protocol
-from bench.frames import MAVLINK2_STX, decode_frame, payload_of
+from bench.frames import decode_frame, message_id, payload_of
 from bench.errors import BenchError
 
 APPLICATION_ID = "balancebot"
@@ -147,7 +147,7 @@ def message_dtype(message_class) -> np.dtype:
 
 
 class _Column:
-    """The frames of one frequent message type in a batch: payloads, steps, times, record indexes."""
+    """The frames of one frequent message type in a batch: payloads (full length), steps, times."""
 
     def __init__(self, message_class):
         self.full_bytes = message_class.unpacker.size
@@ -294,12 +294,16 @@ class RerunLogger:
         """Log a batch of decoded dialect messages, in order."""
         rows = _Rows()
         for msg in messages:
-            handler = self._handlers.get(msg.get_type())
-            instant = self._instant(msg)
-            if handler is not None:
-                handler(msg, instant, rows)
-            self.frames_logged += 1
+            self._log_message(msg, rows)
         rows.send(self.recording)
+
+    def _log_message(self, msg, rows: _Rows) -> None:
+        """One message's rows, by its type's handler, at its instant."""
+        handler = self._handlers.get(msg.get_type())
+        instant = self._instant(msg)
+        if handler is not None:
+            handler(msg, instant, rows)
+        self.frames_logged += 1
 
     def log_intact_frames(self, frames: Iterable[bytes]) -> None:
         """Log a batch of frames already known intact (TlogReader.frames) like log_frames, with
@@ -308,13 +312,12 @@ class RerunLogger:
         rows, columns, state_poses = _Rows(), {}, []
         classes, period_us = self.dialect.mavlink_map, self.period_us
         for frame in frames:
-            v2 = frame[0] == MAVLINK2_STX
-            message_class = classes[frame[7] | frame[8] << 8 | frame[9] << 16 if v2 else frame[5]]
+            message_class = classes[message_id(frame)]
             name = message_class.msgname
             column = columns.get(name)
             if column is None:
                 if name not in SCALAR_FIELDS or message_class.ordered_fieldnames[0] != "time_usec":
-                    self._log_one(frame, rows)
+                    self._log_message(decode_frame(self._parser, frame), rows)
                     period_us = self.period_us       # a PARAM_VALUE may have set LOOP_MS
                     continue
                 column = columns[name] = _Column(message_class)
@@ -333,13 +336,6 @@ class RerunLogger:
         self.frames_logged += sum(len(c.payloads) for c in columns.values())
         self._log_columns(columns, state_poses, rows)
         rows.send(self.recording)
-
-    def _log_one(self, frame: bytes, rows: _Rows) -> None:
-        msg = decode_frame(self._parser, frame)
-        handler = self._handlers.get(msg.get_type())
-        if handler is not None:
-            handler(msg, self._instant(msg), rows)
-        self.frames_logged += 1
 
     def _log_columns(self, columns: dict[str, _Column], state_poses: list[int], rows: _Rows) -> None:
         for name, column in columns.items():

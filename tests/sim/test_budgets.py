@@ -27,11 +27,6 @@ def sim_firmware(bench_target, firmware):
     return firmware
 
 
-def run_steps(elf, params: dict[str, float], steps: int = STEPS, settle_s: float = 0.0) -> dict:
-    """Harness stats of `steps` wobbling HIL steps with params (bench.perf.hil_step_stats)."""
-    return hil_step_stats(elf, params, steps, settle_s)
-
-
 # Worst busy cycles per step measured with this firmware (see the README's budget table),
 # plus 3 %: a regression guard that fails when a change makes a step more expensive.
 MEASURED_CEILING = {"none": 17_250, "seed-kf": 22_400, "textbook-kf": 22_500, "enkf16": 55_900}
@@ -51,7 +46,7 @@ def step_stats(request):
 
 def _stats_for(step_stats, elf, name, params):
     if name not in step_stats:
-        step_stats[name] = run_steps(elf, params)
+        step_stats[name] = hil_step_stats(elf, params, STEPS)
     return step_stats[name]
 
 
@@ -74,7 +69,7 @@ def test_step_cycles_do_not_regress(sim_firmware, step_stats, name, params, budg
 
 
 def test_stack_leaves_150_bytes_free_with_the_largest_ensemble(sim_firmware):
-    stats = run_steps(sim_firmware, {"FILTER": 2, "ENKF_N": 32}, steps=100, settle_s=1.2)
+    stats = hil_step_stats(sim_firmware, {"FILTER": 2, "ENKF_N": 32}, steps=100, settle_s=1.2)
     end_of_bss = symbol_address(sim_firmware, "_end")
     free_bytes = stats["min_sp"] + 1 - end_of_bss
     print(f"\nstack: {free_bytes} bytes never reached by SP (harness), "
