@@ -163,9 +163,11 @@ def plant_alone(spec: RideSpec, trajectory: TimedPlant, dt_s: float) -> LoopFigu
     return LoopFigures(steps, steps * dt_s, wall, cpu, fresh.spent_s)
 
 
-def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], period_us: int) -> LoopFigures:
-    """The firmware in lockstep with a canned stream of IMU samples, no plant and no recording."""
-    with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
+def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], period_us: int,
+                   exact_stack: bool = False) -> LoopFigures:
+    """The firmware in lockstep with a canned stream of IMU samples, no plant and no recording;
+    exact_stack: the harness runs one instruction per simavr call (as before batching)."""
+    with open_link("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s, exact_stack=exact_stack) as link:
         mav, telemetry = Mav(link), []
         boot_hil(mav, overrides, telemetry)
         meter = _LinkMeter(link)
@@ -196,13 +198,15 @@ def wobble_samples(count: int, seed: int = 7):
         yield (n + 1) * 10_000, accel, gyro
 
 
-def hil_step_stats(elf: Path, params: dict[str, float], steps: int = CYCLE_STEPS, settle_s: float = 0.0) -> dict:
+def hil_step_stats(elf: Path, params: dict[str, float], steps: int = CYCLE_STEPS, settle_s: float = 0.0,
+                   exact_stack: bool = False) -> dict:
     """Set params, run `steps` wobbling HIL steps; the harness stats plus `hil_steps`, `state`
     (the last BALANCE_STATE) and `busy_cycles` (per step, from the step log).
 
     With settle_s, one more step follows after settle_s of silence, so the once-a-second
-    painted-stack scan has run since the deepest step."""
-    with SimLink(SimHarness(elf, step_log=True).start()) as link:
+    painted-stack scan has run since the deepest step. With exact_stack the stats' min_sp
+    is the stack high-water (the harness samples SP after every instruction)."""
+    with SimLink(SimHarness(elf, step_log=True, exact_stack=exact_stack).start()) as link:
         mav = Mav(link)
         mav.wait_heartbeat()
         for name, value in params.items():
@@ -264,7 +268,7 @@ def filter_cycles(elf: Path) -> dict[str, dict]:
     end_of_bss = symbol_address(elf, "_end")
     table = {}
     for name, params in FILTER_CASES.items():
-        stats = hil_step_stats(elf, params)
+        stats = hil_step_stats(elf, params, exact_stack=True)
         busy = stats["busy_cycles"]
         table[name] = {"median_cycles": int(statistics.median(busy)), "worst_cycles": max(busy),
                        "stack_free_bytes": stats["min_sp"] + 1 - end_of_bss}
@@ -331,9 +335,10 @@ def run(args: argparse.Namespace) -> dict:
         loop, trajectory, params = closed_loop(spec, args.duration)
         period_us = int(round(params["LOOP_MS"] * 1000))
         alone_plant = plant_alone(spec, trajectory, period_us / 1e6)
-        alone_fw = firmware_alone(spec, trajectory.samples[:loop.steps], {**load_scenario(spec.scenario).params},
-                                  period_us)
+        canned = (spec, trajectory.samples[:loop.steps], {**load_scenario(spec.scenario).params}, period_us)
+        alone_fw = firmware_alone(*canned)
         out["loop"] = _loop_report(loop, alone_plant, alone_fw, args.baud, period_us / 1e6)
+        out["loop"]["firmware_one_instruction_per_call"] = _alone_report(firmware_alone(*canned, exact_stack=True))
         if not args.skip_firmware:
             elf = build_firmware(args.baud)
             out["cycles"] = filter_cycles(elf)
@@ -351,8 +356,7 @@ def _loop_report(loop: LoopFigures, plant: LoopFigures, firmware: LoopFigures, b
         "steps": loop.steps, "sim_s": loop.sim_s,
         "closed": {"step_us": loop.step_us, "realtime_factor": loop.realtime_factor, "split_us": loop.split_us()},
         "plant_alone": {"step_us": plant.step_us, "realtime_factor": plant.realtime_factor},
-        "firmware_alone": {"step_us": firmware.step_us, "realtime_factor": firmware.realtime_factor,
-                           "split_us": firmware.split_us()},
+        "firmware_alone": _alone_report(firmware),
         "closed_over_sum": loop.step_us / (plant.step_us + firmware.step_us),
         "bytes_per_step": {"to_host": loop.bytes_to_host / loop.steps, "to_avr": loop.bytes_to_avr / loop.steps},
         "link_utilisation": {"baud": baud, "bits_per_byte": SIMAVR_BITS_PER_BYTE,
@@ -372,6 +376,10 @@ def _replay_report(record: Path, tmp: Path, minutes: float, baud: int, steps: in
                               "realtime_factor": samples * 0.01 / into_s}}
 
 
+def _alone_report(firmware: LoopFigures) -> dict:
+    return {"step_us": firmware.step_us, "realtime_factor": firmware.realtime_factor, "split_us": firmware.split_us()}
+
+
 def print_report(out: dict) -> None:
     """The results as text tables."""
     loop = out["loop"]
@@ -383,6 +391,10 @@ def print_report(out: dict) -> None:
     print(f"  closed-loop step: plant {split['plant']:.0f} us, bench work {split['bench']:.0f} us, waiting for the "
           f"firmware {split['wait']:.0f} us; emulation CPU {split['emulation_cpu']:.0f} us")
     print(f"  closed / (plant alone + firmware alone) = {loop['closed_over_sum']:.2f}")
+    batched, single = loop["firmware_alone"], loop["firmware_one_instruction_per_call"]
+    print(f"  firmware alone, harness CPU per step: {batched['split_us']['emulation_cpu']:.0f} us in batches, "
+          f"{single['split_us']['emulation_cpu']:.0f} us one instruction per call (--exact-stack; "
+          f"{single['step_us']:.0f} us/step)")
     util, per = loop["link_utilisation"], loop["bytes_per_step"]
     print(f"  link: {per['to_host']:.1f} bytes/step to the bench ({100 * util['to_host']:.1f} % of {util['baud']} baud "
           f"at {util['bits_per_byte']} bits/byte), {per['to_avr']:.1f} to the firmware ({100 * util['to_avr']:.1f} %)")

@@ -82,8 +82,11 @@ class SimHarness:
     """One simavr instance running one ELF, with its own pty, stats file and optional EEPROM file."""
 
     def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
-                 step_log: bool = False, extra_args: tuple[str, ...] = ()):
+                 step_log: bool = False, exact_stack: bool = False, extra_args: tuple[str, ...] = ()):
+        """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
+        stack high-water (about 1.4x slower; without it min_sp is None)."""
         self.elf = Path(elf)
+        self.exact_stack = exact_stack
         self.eeprom = Path(eeprom) if eeprom else None
         self.free_run = free_run
         self.step_log = step_log
@@ -110,6 +113,8 @@ class SimHarness:
             cmd.append("--free-run")
         if self.step_log:
             cmd += ["--step-log", str(self.step_log_path)]
+        if self.exact_stack:
+            cmd.append("--exact-stack")
         return cmd + list(self.extra_args)
 
     def start(self) -> "SimHarness":

@@ -87,18 +87,22 @@ int stats_write_json(const avrstats_t *st, const avrstats_extra_t *extra, const 
 {
 	double wall_s = (double)(extra->now_ns - st->start_ns) / 1e9;
 	double mhz = wall_s > 0 ? (double)extra->cycles / wall_s / 1e6 : 0.0;
-	char json[1024];
+	char json[1024], min_sp[8] = "null", stack_bytes[8] = "null";
+	if (st->sp_sampled) {	/* without --exact-stack SP is not sampled: no figure beats a wrong one */
+		snprintf(min_sp, sizeof(min_sp), "%u", st->min_sp);
+		snprintf(stack_bytes, sizeof(stack_bytes), "%u", (unsigned)(st->ramend - st->min_sp));
+	}
 	int len = snprintf(json, sizeof(json),
 			"{\"cycles\": %llu, \"steps\": %llu, \"max_step_cycles\": %llu, "
 			"\"last_step_cycles\": %llu, \"max_step_busy_cycles\": %llu, "
-			"\"last_step_busy_cycles\": %llu, \"sleep_cycles\": %llu, \"min_sp\": %u, \"stack_bytes_max\": %u, "
+			"\"last_step_busy_cycles\": %llu, \"sleep_cycles\": %llu, \"min_sp\": %s, \"stack_bytes_max\": %s, "
 			"\"wall_s\": %.6f, \"emulated_mhz\": %.3f, \"bytes_to_host\": %llu, "
 			"\"bytes_to_avr\": %llu, \"resets\": %llu, \"motor_duty_max\": %u}\n",
 			(unsigned long long)extra->cycles, (unsigned long long)st->steps,
 			(unsigned long long)st->max_step_cycles, (unsigned long long)st->last_step_cycles,
 			(unsigned long long)st->max_step_busy_cycles, (unsigned long long)st->last_step_busy_cycles,
 			(unsigned long long)st->sleep_cycles,
-			st->min_sp, (unsigned)(st->ramend - st->min_sp), wall_s, mhz,
+			min_sp, stack_bytes, wall_s, mhz,
 			(unsigned long long)extra->bytes_to_host, (unsigned long long)extra->bytes_to_avr,
 			(unsigned long long)extra->resets, extra->motor_duty_max);
 	return atomic_write_file(path, json, (size_t)len);

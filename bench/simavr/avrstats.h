@@ -22,6 +22,7 @@ typedef struct avrstats {
 	uint8_t step_value;         /* the non-zero value that opened it */
 	int in_step;                /* a step is open */
 	uint16_t min_sp;            /* lowest stack pointer seen since start (across resets) */
+	int sp_sampled;             /* SP is sampled after every instruction (else min_sp is null in JSON) */
 	uint16_t ramend;            /* last SRAM address (0x8FF on the ATmega328P) */
 	FILE *step_log;             /* "start_cycle cycles value busy_cycles" per step, or NULL */
 	uint64_t start_ns;          /* monotonic time the emulation started */

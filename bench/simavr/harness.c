@@ -45,6 +45,10 @@ enum exit_code {
 #ifndef SERVICE_INTERVAL_CYCLES
 #define SERVICE_INTERVAL_CYCLES 5000u
 #endif
+/* Longest run of instructions one avr_run() executes between cycle timers (simavr's
+ * run_cycle_limit; it stops earlier at a timer, an interrupt or a sleep, so timing is the
+ * same as one instruction per call). One call per instruction cost a third of the CPU. */
+#define RUN_BATCH_CYCLES 1000u
 /* Idle time is paid back in waits of at least this much (fewer, cheaper wake-ups). */
 #define IDLE_MIN_WAIT_NS (500ll * 1000)
 /* Wall time lost to wait overshoot that later idle may catch up on, at most. */
@@ -81,6 +85,7 @@ typedef struct options {
 	int free_run;              /* --free-run: never wait while the AVR sleeps */
 	uint64_t max_cycles;       /* --max-cycles, 0 = unlimited */
 	const char *profile_file;  /* --profile: cycles per flash address at exit */
+	int exact_stack;           /* --exact-stack: one instruction per avr_run(), SP after each */
 } options_t;
 
 typedef struct harness {
@@ -109,6 +114,12 @@ enum { WOKE_INPUT = 1, WOKE_SIGNAL = 2 };
 
 /* The sleep callback has no user parameter: this is its way back to the harness. */
 static harness_t *g_harness;
+
+/* True when each avr_run() must execute one instruction: SP sampled or cycles charged per instruction. */
+static int per_instruction(const harness_t *h)
+{
+	return h->opt.exact_stack || h->profile_cycles;
+}
 
 /* Prints one "balancebot-simavr: ..." line on stderr. */
 static void report(const char *format, ...)
@@ -185,6 +196,7 @@ static const char usage_text[] =
 	"  --free-run         never wait for wall time while the AVR sleeps\n"
 	"  --max-cycles N     stop after N emulated cycles\n"
 	"  --profile FILE     write \"byte_address cycles\" per executed instruction at exit\n"
+	"  --exact-stack      sample SP after every instruction (min_sp, stack_bytes_max); slower\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -223,6 +235,7 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 	else if (!strcmp(name, "eeprom")) opt->eeprom_file = value;
 	else if (!strcmp(name, "free-run")) opt->free_run = 1;
 	else if (!strcmp(name, "profile")) opt->profile_file = value;
+	else if (!strcmp(name, "exact-stack")) opt->exact_stack = 1;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -242,7 +255,7 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		{ "stats", required_argument, 0, 0 }, { "step-log", required_argument, 0, 0 },
 		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
 		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
-		{ "help", no_argument, 0, 'h' },
+		{ "exact-stack", no_argument, 0, 0 }, { "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
 	*opt = (options_t){ .mcu = "atmega328p", .freq_hz = 16000000 };
@@ -774,13 +787,17 @@ static int profile_save(const harness_t *h)
 static int run_emulation(harness_t *h)
 {
 	avr_t *avr = h->avr;
+	const int exact = per_instruction(h);
+	const avr_cycle_count_t batch_cycles = exact ? 1 : RUN_BATCH_CYCLES;
 	h->next_service_cycle = 0;
 	for (;;) {
 		avr_flashaddr_t pc_before = avr->pc;
 		avr_cycle_count_t cycle_before = avr->cycle;
 		uint64_t sleep_before = h->stats.sleep_cycles;
+		avr->run_cycle_limit = batch_cycles;	/* set each time: every avr_reset() puts back 1 */
 		int state = avr_run(avr);
-		stats_sample_sp(&h->stats, avr, pc_before);
+		if (exact)
+			stats_sample_sp(&h->stats, avr, pc_before);
 		if (h->profile_cycles)
 			profile_sample(h, pc_before, cycle_before, sleep_before);
 		if (state == cpu_Done || state == cpu_Crashed)
@@ -825,6 +842,7 @@ static int setup(harness_t *h)
 			return EXIT_USAGE;
 		}
 	}
+	h->stats.sp_sampled = per_instruction(h);
 	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0)
 		return EXIT_USAGE;
 	return 0;

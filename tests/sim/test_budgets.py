@@ -69,7 +69,7 @@ def test_step_cycles_do_not_regress(sim_firmware, step_stats, name, params, budg
 
 
 def test_stack_leaves_150_bytes_free_with_the_largest_ensemble(sim_firmware):
-    stats = hil_step_stats(sim_firmware, {"FILTER": 2, "ENKF_N": 32}, steps=100, settle_s=1.2)
+    stats = hil_step_stats(sim_firmware, {"FILTER": 2, "ENKF_N": 32}, steps=100, settle_s=1.2, exact_stack=True)
     end_of_bss = symbol_address(sim_firmware, "_end")
     free_bytes = stats["min_sp"] + 1 - end_of_bss
     print(f"\nstack: {free_bytes} bytes never reached by SP (harness), "

@@ -12,7 +12,7 @@ def test_bench_perf_reports_the_loop_its_parts_and_replay(capsys):
     assert code == 0
     loop = out["loop"]
     assert loop["steps"] == 100, f"a 1 s stand ride should take 100 steps, took {loop['steps']}"
-    for part in ("closed", "plant_alone", "firmware_alone"):
+    for part in ("closed", "plant_alone", "firmware_alone", "firmware_one_instruction_per_call"):
         assert loop[part]["step_us"] > 0 and loop[part]["realtime_factor"] > 0, f"{part}: {loop[part]}"
     split = loop["closed"]["split_us"]
     assert abs(sum(split[k] for k in ("plant", "bench", "wait")) - loop["closed"]["step_us"]) < 1.0, (

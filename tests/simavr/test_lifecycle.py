@@ -152,5 +152,5 @@ def test_help_lists_the_options(simavr_build):
     result = subprocess.run([str(HARNESS), "--help"], capture_output=True, text=True, timeout=5)
     assert result.returncode == 0
     for option in ("--firmware", "--mcu", "--freq", "--pty-file", "--stats", "--step-log",
-                   "--eeprom", "--free-run", "--max-cycles", "--profile"):
+                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack"):
         assert option in result.stdout, f"--help does not mention {option}"

@@ -4,7 +4,8 @@ from __future__ import annotations
 import json
 import time
 
-from conftest import BUSY_STEP_CYCLES, EEPROM_BYTES, FIRMWARE, RAMEND, burst_command, burst_pattern, read_exactly
+from conftest import (BUSY_STEP_CYCLES, EEPROM_BYTES, FIRMWARE, FIRMWARE_BOOT_BURST, RAMEND, burst_command,
+                      burst_pattern, read_exactly)
 
 def run_steps(port, count: int) -> None:
     """Runs count busy steps ('S' n) and waits for the reply."""
@@ -63,7 +64,7 @@ def test_stats_file_is_written_at_exit(start_harness):
 
 
 def test_stack_high_water_is_plausible_and_grows_with_recursion(start_harness):
-    harness = start_harness()
+    harness = start_harness(FIRMWARE, "--exact-stack")
     port = harness.open_and_boot()
     baseline = harness.stats()
     assert 0x100 <= baseline["min_sp"] < RAMEND, f"min_sp {baseline['min_sp']:#x} outside SRAM"
@@ -79,6 +80,60 @@ def test_stack_high_water_is_plausible_and_grows_with_recursion(start_harness):
     grown = depths[40] - depths[10]
     assert 30 * 20 <= grown <= 30 * 20 + 16, f"30 more levels of 20 B grew the stack by {grown} B"
     assert depths[10] > baseline["stack_bytes_max"], "10 levels of recursion did not register"
+
+
+def test_stack_figures_are_null_without_exact_stack(start_harness):
+    harness = start_harness()
+    port = harness.open_and_boot()
+    port.write(b"D" + bytes([40]))
+    assert read_exactly(port, 1) == b"d", "no reply to D 40"
+    stats = harness.stats()
+    assert stats["min_sp"] is None and stats["stack_bytes_max"] is None, (
+        f"batched run reports a stack figure it cannot know: {stats['min_sp']}, {stats['stack_bytes_max']}")
+
+
+def free_run_stats(start_harness, tmp_path, firmware, cycles: int, *extra: str) -> tuple[dict, str]:
+    """Stats and step log of a --free-run to --max-cycles with no input (deterministic)."""
+    log = tmp_path / f"steps-{len(extra)}.log"
+    harness = start_harness(firmware, "--free-run", "--max-cycles", str(cycles), "--step-log", str(log), *extra)
+    assert harness.proc.wait(timeout=30) == 0, "the free run did not end at --max-cycles"
+    return json.loads(harness.stats_path.read_text()), log.read_text()
+
+
+def test_batched_run_matches_one_instruction_per_call_to_the_cycle(start_harness, tmp_path):
+    """Instructions run in batches between simavr's events; every interrupt, timer and sleep
+    must still land on the same cycle. The boot burst sends 5,000 bytes through the UDRE
+    interrupt while Timer0 ticks, then the program sleeps."""
+    cycles = 3_000_000
+    batched, batched_log = free_run_stats(start_harness, tmp_path, FIRMWARE_BOOT_BURST, cycles)
+    exact, exact_log = free_run_stats(start_harness, tmp_path, FIRMWARE_BOOT_BURST, cycles, "--exact-stack")
+    assert batched_log and batched_log == exact_log, f"step log differs:\n{batched_log}\n{exact_log}"
+    for key in ("sleep_cycles", "steps", "max_step_cycles", "max_step_busy_cycles"):
+        assert batched[key] == exact[key], f"{key}: batched {batched[key]}, one per call {exact[key]}"
+    assert abs(batched["cycles"] - exact["cycles"]) < 2_000, "the runs stopped far apart"
+
+
+def busy_step_with_interrupts(start_harness, tmp_path, *extra: str) -> tuple[str, bytes]:
+    """Step-log line and reply of one 'L' step (50,000 busy cycles while interrupts come)."""
+    log = tmp_path / f"interrupted-{len(extra)}.log"
+    harness = start_harness(FIRMWARE, "--step-log", str(log), *extra)
+    port = harness.open_and_boot()
+    port.write(b"L" + bytes([50]))
+    reply = read_exactly(port, 62)
+    harness.stats()  # flushes the step log
+    return log.read_text(), reply
+
+
+def test_interrupts_land_on_the_same_cycle_in_a_batched_run(start_harness, tmp_path):
+    """A busy step with interrupts on: its length counts every Timer0 and UDRE interrupt
+    entry, so it changes if a batch of instructions ran past an interrupt's cycle."""
+    batched_log, batched_reply = busy_step_with_interrupts(start_harness, tmp_path)
+    exact_log, exact_reply = busy_step_with_interrupts(start_harness, tmp_path, "--exact-stack")
+    assert batched_reply == exact_reply == b"." * 60 + b"l\x03", f"replies {batched_reply!r} {exact_reply!r}"
+    step = batched_log.split()
+    assert len(step) == 4 and int(step[1]) > 50_000 + 60 * 20, f"step log {batched_log!r}"
+    assert batched_log.split()[1:] == exact_log.split()[1:], (
+        f"the step took {step[1]} cycles batched, {exact_log.split()[1]} one instruction per call")
 
 
 def test_eeprom_written_by_the_avr_persists_across_a_restart(start_harness, tmp_path):

@@ -13,6 +13,9 @@
  *   'W' a v     EEPROM[a] = v, reply 'w'        'R' a   reply 'r', EEPROM[a]
  *   'T'         reply 't' + timer0 overflow count (uint32, little-endian)
  *   'D' n       recurse n levels deep (>= 16 bytes of stack each), reply 'd'
+ *   'L' n       step of n * 1000 busy cycles with interrupts on, while Timer0 (restarted)
+ *               overflows and 60 bytes go out through the UDRE interrupt; reply 'l' + the
+ *               overflows seen (uint8): the step's cycles fix the cycle of every interrupt
  *   'C'         sleep with interrupts off (simavr: cpu_Done)
  *   'X'         write outside SRAM (simavr: crash)
  */
@@ -45,8 +48,9 @@ static volatile uint8_t command_active;	/* the RX ISR routes bytes to main, not 
 static uint16_t burst_unqueued;
 static uint8_t burst_pattern;	/* next burst byte: ' '..'~' cyclically */
 
-/* Queues one byte for sending from an ISR (the ring has room at line rate). */
-static void tx_put_from_isr(uint8_t byte)
+/* Queues one byte for sending from an ISR (the ring has room at line rate). Inlined: a call
+ * would cost the RX ISR the call-clobbered registers, and a 1 Mbaud echo would fall behind. */
+static inline __attribute__((always_inline)) void tx_put_from_isr(uint8_t byte)
 {
 	uint8_t next = (tx_head + 1) & RING_MASK;
 	if (next != tx_tail) {
@@ -182,6 +186,28 @@ static void busy_step(void)
 	sei();
 }
 
+/* 'L': the step's length depends on when each interrupt came, measured from the command. */
+static void busy_with_interrupts(uint8_t thousands)
+{
+	cli();
+	GTCCR = _BV(PSRSYNC);	/* Timer0 from zero, prescaler restarted: time counts from here */
+	TCNT0 = 0;
+	TIFR0 = _BV(TOV0);
+	uint32_t before = timer0_overflows;
+	for (uint8_t i = 0; i < 60; i++)
+		tx_put_from_isr('.');
+	GPIOR0 = STEP_BUSY;
+	sei();
+	for (uint8_t i = 0; i < thousands; i++)
+		__builtin_avr_delay_cycles(1000);
+	cli();
+	GPIOR0 = 0;
+	uint8_t seen = (uint8_t)(timer0_overflows - before);
+	sei();
+	tx_put('l');
+	tx_put(seen);
+}
+
 /* Uses at least 16 bytes of stack per level. */
 static uint8_t __attribute__((noinline)) recurse(uint8_t depth)
 {
@@ -233,6 +259,7 @@ static void run_command(uint8_t command)
 	case 'R': a = rx_get(); tx_put('r'); tx_put(eeprom_read_byte((const uint8_t *)(uintptr_t)a)); break;
 	case 'T': send_ticks(); break;
 	case 'D': a = rx_get(); recurse(a); tx_put('d'); break;
+	case 'L': busy_with_interrupts(rx_get()); break;
 	case 'C': cli(); sleep_enable(); sleep_cpu(); break;
 	case 'X': *(volatile uint8_t *)0x4000 = 1; break;
 	case 'M': a = rx_get(); motor_pwm(a); tx_put('m'); break;
