@@ -104,12 +104,13 @@ class Multibody:
     """One assembled exudyn system with an initialised implicit solver."""
 
     def __init__(self, robot: Robot, initial: InitialState, *, contact: str, slope_rad: float,
-                 internal_step_s: float, motor_damping_nm_s_per_rad: float) -> None:
+                 internal_step_s: float, motor_damping_nm_s_per_rad: float, reseat_at_input_jumps: bool = True) -> None:
         """Build the bodies, joints and contact for `initial` and initialise the solver once.
 
         The motor damping must be the one of the first step: the solver's
         initial accelerations are computed with it (changing it afterwards
-        with wheels spinning costs energy in the first step).
+        with wheels spinning costs energy in the first step, unless the
+        integrator is re-seated at input jumps, see `advance`).
         """
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}, got {contact!r}")
@@ -119,6 +120,8 @@ class Multibody:
         self.slope_rad = slope_rad
         self.internal_step_s = internal_step_s
         self.motor_damping_nm_s_per_rad = motor_damping_nm_s_per_rad
+        self.reseat_at_input_jumps = reseat_at_input_jumps
+        self.reseats = 0  # how many periods started with a re-seated integrator
         self._time_ns = 0  # integer clock: 100 steps of 0.01 s end at exactly 1.0 s
         self.system_container = self.exu.SystemContainer()
         self.mbs = self.system_container.AddSystem()
@@ -127,6 +130,7 @@ class Multibody:
         self._axle_local = self.chassis_local_m((0.0, 0.0, 0.0))
         self._imu_local = self.chassis_local_m(self.robot.imu_mount_m)
         self._start_solver()
+        self._seated = self._inputs()
 
     # ---- construction -------------------------------------------------
     def _build(self, initial: InitialState) -> None:
@@ -141,6 +145,7 @@ class Multibody:
         self.motors = [self._add_motor(side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
         self._motor_torque_nm = [0.0, 0.0]
         self._motor_damping = [self.motor_damping_nm_s_per_rad] * 2
+        self._push_load = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # force (N) and torque (N m) at the COM, world
         self._add_contacts()
         com = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=self.chassis, localPosition=[0.0, 0.0, 0.0]))
         self.push_force = self.mbs.AddLoad(ii.LoadForceVector(markerNumber=com, loadVector=[0.0, 0.0, 0.0]))
@@ -251,7 +256,14 @@ class Multibody:
         return self._time_ns * 1e-9
 
     def advance(self, dt_s: float) -> None:
-        """Integrate dt_s (rounded to whole ns) with sub-steps no longer than the internal step."""
+        """Integrate dt_s (rounded to whole ns) with sub-steps no longer than the internal step.
+
+        If an input jumped since the last call (motor torque or damping, push), the integrator
+        is first re-seated on the accelerations the new inputs give (see `_reseat`).
+        """
+        inputs = self._inputs()
+        if self.reseat_at_input_jumps and inputs != self._seated:
+            self._reseat(inputs)
         dt_ns = max(1, round(dt_s * 1e9))
         steps = max(1, math.ceil(dt_ns / round(self.internal_step_s * 1e9) - 1e-9))
         iteration = self.solver.it
@@ -263,6 +275,66 @@ class Multibody:
             raise PlantSolverError(f"exudyn did not converge in the step at t = {self.time_s:.4f} s; "
                                    "reduce internal_step_s or check for an unphysical state")
         self._time_ns += dt_ns
+
+    # ---- re-seating at input jumps ------------------------------------
+    # Generalized-alpha carries the previous step's accelerations (the physical one and its
+    # algorithmic mean) into the next step. When the PWM changes at a period's start, both
+    # still hold the old torque, and the first sub-step mixes them in: an error of first
+    # order in the step at every change (0.147 deg of pitch at 1 ms on the convergence ride,
+    # 0.307 deg at 2 ms). Re-seating restarts the integrator from the current state with the
+    # accelerations of the new inputs, as at t = 0; the error is then of second order.
+    def _inputs(self) -> tuple:
+        return (tuple(self._motor_torque_nm), tuple(self._motor_damping), self._push_load)
+
+    def _reseat(self, inputs: tuple) -> None:
+        """Restart the integrator here with q'' + (q''_0(new inputs) - q''_0(old inputs)).
+
+        q'' is the solver's acceleration at the end of the last step (old inputs). The jump
+        is linear in the torques and forces, so it is the difference of two accelerations
+        solved at rest (zero velocities: exudyn then skips the costly velocity terms, which
+        the difference would cancel anyway). A damping change scales with velocity, so then
+        exudyn solves the full consistent accelerations instead (rare: a circuit switch).
+        """
+        system = self.mbs.systemData
+        current, initial = self.exu.ConfigurationType.Current, self.exu.ConfigurationType.Initial
+        state = system.GetSystemState(current)  # positions, velocities, ODE1, multipliers, data
+        velocities, multipliers = state[1], state[3]
+        alpha = self.settings.timeIntegration.generalizedAlpha
+        alpha.computeInitialAccelerations = True
+        if inputs[1] != self._seated[1]:
+            system.SetSystemState(state, initial)
+            self.solver.InitializeSolverInitialConditions(self.mbs, self.settings)
+        else:
+            accelerations = system.GetODE2Coordinates_tt(current)
+            system.SetSystemState([state[0], np.zeros_like(velocities), *state[2:]], initial)
+            jump = self._rest_acceleration()
+            self._write_inputs(self._seated, inputs)
+            jump -= self._rest_acceleration()
+            self._write_inputs(inputs, self._seated)
+            system.SetODE2Coordinates_t(velocities, initial)
+            system.SetODE2Coordinates_tt(accelerations + jump, initial)
+            alpha.computeInitialAccelerations = False
+            self.solver.InitializeSolverInitialConditions(self.mbs, self.settings)
+            system.SetAECoordinates(multipliers, current)  # the restart zeroed them: Newton's start values
+        alpha.computeInitialAccelerations = False
+        self._seated = inputs
+        self.reseats += 1
+
+    def _rest_acceleration(self) -> np.ndarray:
+        """exudyn's consistent accelerations for the initial configuration and the inputs now written."""
+        self.solver.InitializeSolverInitialConditions(self.mbs, self.settings)
+        return self.mbs.systemData.GetODE2Coordinates_tt(self.exu.ConfigurationType.Current)
+
+    def _write_inputs(self, inputs: tuple, written: tuple) -> None:
+        """Write into exudyn the torques and push loads of `inputs` that differ from `written`
+        (what it holds now), without changing what the model holds as set."""
+        (torques, _, push), (old_torques, _, old_push) = inputs, written
+        for motor, torque_nm, old_nm in zip(self.motors, torques, old_torques):
+            if torque_nm != old_nm:
+                self.mbs.SetObjectParameter(motor, "torque", -torque_nm)
+        if push != old_push:
+            self.mbs.SetLoadParameter(self.push_force, "loadVector", list(push[0]))
+            self.mbs.SetLoadParameter(self.push_torque, "loadVector", list(push[1]))
 
     # ---- inputs -------------------------------------------------------
     def set_motor(self, side_index: int, drive_torque_nm: float, damping_nm_s_per_rad: float) -> None:
@@ -291,6 +363,7 @@ class Multibody:
             total_torque = [a + b for a, b in zip(total_torque, torque)]
         self.mbs.SetLoadParameter(self.push_force, "loadVector", total_force)
         self.mbs.SetLoadParameter(self.push_torque, "loadVector", total_torque)
+        self._push_load = (tuple(total_force), tuple(total_torque))
 
     # ---- outputs ------------------------------------------------------
     def kinematics(self) -> Kinematics:

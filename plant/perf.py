@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from plant.plant import Plant
+from plant.plant import DEFAULT_INTERNAL_STEP_S, Plant
 from plant.robot import load_robot
 from plant.state import InitialState, TruthState
 
@@ -65,7 +65,7 @@ def no_load_speed_m_s(plant: Plant) -> float:
     return plant.robot.no_load_speed_rad_s * plant.robot.wheel_radius_m
 
 
-def ride(robot_name: str = "seed", internal_step_s: float = 0.001) -> tuple[float, float, TruthState, float]:
+def ride(robot_name: str = "seed", internal_step_s: float = DEFAULT_INTERNAL_STEP_S["rolling"]) -> tuple[float, float, TruthState, float]:
     """Run the ride once; return (seconds in Plant.step, seconds in the solver, final truth, max |pitch| rad)."""
     plant = Plant(load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03))
     solver_s = _instrument_solver(plant)
@@ -113,24 +113,57 @@ def _standing_solver_s(robot_name: str, internal_step_s: float) -> float:
     return solver_s[0]
 
 
+FORMER_DEFAULT = {"internal_step_s": 0.001, "reseat_at_input_jumps": False}  # before re-seating (2026-12-13)
+
+
+def alternating_us_per_step(configs: dict[str, dict], robot_name: str = "seed", chunk: int = 50) -> dict[str, float]:
+    """The ride with each Plant configuration at once, stepped in turn `chunk` steps at a time (the
+    VM's drift then hits all alike); microseconds inside Plant.step per step, per configuration."""
+    plants = {name: Plant(load_robot(robot_name), seed=1, initial_state=InitialState(pitch_rad=0.03), **options)
+              for name, options in configs.items()}
+    spent = dict.fromkeys(configs, 0.0)
+    steps = round(RIDE_S / CONTROL_PERIOD_S)
+    for _ in range(steps // chunk):
+        for name, plant in plants.items():
+            spent[name] += _timed_steps(plant, chunk)
+    return {name: seconds / steps * 1e6 for name, seconds in spent.items()}
+
+
+def _timed_steps(plant: Plant, count: int) -> float:
+    spent = 0.0
+    for _ in range(count):
+        left, right = balancer_pwm(plant.truth(), no_load_speed_m_s(plant))
+        start = time.perf_counter()
+        plant.step(left, right, CONTROL_PERIOD_S)
+        spent += time.perf_counter() - start
+    return spent
+
+
 def main(argv: list[str] | None = None) -> None:
     """Print microseconds per step and the real-time factor (best and median of --repeat rides)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robot", default="seed")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--split", action="store_true", help="also fit the solver cost per call and per sub-step")
+    parser.add_argument("--former", action="store_true",
+                        help="also time the former default (1 ms, no re-seating) alternating with this one")
     args = parser.parse_args(argv)
     steps = round(RIDE_S / CONTROL_PERIOD_S)
     runs = [ride(args.robot) for _ in range(args.repeat)]
     per_step_us = sorted(run[0] / steps * 1e6 for run in runs)
     solver_us = statistics.median(run[1] / steps * 1e6 for run in runs)
     final = runs[0][2]
-    print(f"robot {args.robot}: {steps} steps of {CONTROL_PERIOD_S * 1e3:.0f} ms, internal step 1 ms, "
+    print(f"robot {args.robot}: {steps} steps of {CONTROL_PERIOD_S * 1e3:.0f} ms, internal step {DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms, "
           f"ride ended upright={not final.fallen} at x={final.x_m:.2f} m, "
           f"max |pitch| {math.degrees(runs[0][3]):.1f} deg")
     for label, value in (("best", per_step_us[0]), ("median", statistics.median(per_step_us))):
         print(f"{label:6s}: {value:7.1f} us per step  ->  {CONTROL_PERIOD_S * 1e6 / value:5.1f}x real time")
     print(f"solver (exudyn SolveSteps) median: {solver_us:.1f} us per step; the rest is Python (IMU, outputs)")
+    if args.former:
+        figures = alternating_us_per_step({"default": {}, "former default": FORMER_DEFAULT}, args.robot)
+        print("alternating in 50-step chunks: " + ", ".join(
+            f"{name} {us:.1f} us ({CONTROL_PERIOD_S * 1e6 / us:.1f}x)" for name, us in figures.items())
+            + f"; ratio {figures['default'] / figures['former default']:.2f}")
     if args.split:
         per_call, per_substep = per_call_and_per_substep_us(args.robot)
         print(f"solver cost fit (standing): {per_call:.1f} us per call + {per_substep:.1f} us per sub-step")

@@ -15,23 +15,37 @@ from plant.state import BodyState, InitialState, StepResult, TruthState
 
 MOTOR_CIRCUITS = ("driven", "open")
 DEFAULT_CONTROL_PERIOD_S = 0.01
+# Internal step per contact, with re-seating at input jumps (plant/README.md, "Solver"): 2 ms is
+# more accurate than the former 1 ms without re-seating; the penalty tyre's friction has a time
+# constant of about 2 ms on the hobby robot and needs 0.5 ms (1 ms: 0.9 % off in pitch).
+DEFAULT_INTERNAL_STEP_S = {"rolling": 0.002, "stand": 0.002, "penalty": 0.0005}
 
 
 class Plant:
     """A two-wheeled balancing robot simulated in exudyn, stepped by the firmware's motor commands."""
 
-    def __init__(self, robot: Robot, seed: int, *, internal_step_s: float = 0.001, contact: str = "rolling",
+    def __init__(self, robot: Robot, seed: int, *, internal_step_s: float | None = None, contact: str = "rolling",
                  slope_rad: float = 0.0, motor_circuit: str = "driven", imu_noise_scale: float = 1.0,
-                 imu_bias_scale: float = 1.0, initial_state: InitialState | None = None) -> None:
-        """Build the model for robot; seed fixes every random number (same seed, same outputs)."""
-        _check_positive("internal_step_s", internal_step_s)
+                 imu_bias_scale: float = 1.0, initial_state: InitialState | None = None,
+                 reseat_at_input_jumps: bool = True) -> None:
+        """Build the model for robot; seed fixes every random number (same seed, same outputs).
+
+        internal_step_s: longest solver sub-step; None takes DEFAULT_INTERNAL_STEP_S[contact].
+
+        reseat_at_input_jumps=False integrates across PWM and push changes without
+        restarting the integrator (first-order error in the step; for comparisons only).
+        """
         _check_finite("slope_rad", slope_rad)
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}, got {contact!r}")
+        if internal_step_s is None:
+            internal_step_s = DEFAULT_INTERNAL_STEP_S[contact]
+        _check_positive("internal_step_s", internal_step_s)
         self.robot = robot
         self.contact = contact
         self.slope_rad = float(slope_rad)
         self.internal_step_s = float(internal_step_s)
+        self.reseat_at_input_jumps = bool(reseat_at_input_jumps)
         self._seed = _checked_seed(seed)
         self._noise_scale = imu_noise_scale
         self._bias_scale = imu_bias_scale
@@ -47,7 +61,8 @@ class Plant:
         initial_state = initial_state or InitialState()
         self._model = Multibody(self.robot, initial_state, contact=self.contact,
                                 slope_rad=self.slope_rad, internal_step_s=self.internal_step_s,
-                                motor_damping_nm_s_per_rad=self._motor_damping_nm_s_per_rad())
+                                motor_damping_nm_s_per_rad=self._motor_damping_nm_s_per_rad(),
+                                reseat_at_input_jumps=self.reseat_at_input_jumps)
         self._imu = ImuModel(self.robot, self._seed, noise_scale=self._noise_scale, bias_scale=self._bias_scale)
         self._imu.faults = self._faults
         self._voltages_v = (0.0, 0.0)

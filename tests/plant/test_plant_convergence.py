@@ -1,10 +1,12 @@
-"""Time-step convergence: the default 1 ms internal step against a 0.1 ms reference."""
+"""Time-step convergence: the default internal step against a 0.1 ms reference, and what re-seating does."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
+import pytest
 
 import plant
 
@@ -14,6 +16,7 @@ import plant
 # chassis pitches by +-10 deg; a steering term turns it at the same time.
 MANOEUVRE_S = 2.0
 GAINS = (1206.0, 168.0, 533.0)  # PWM per rad, per rad/s, per m/s
+REFERENCE_STEP_S = 1e-4
 
 
 def _pwm(truth: plant.TruthState) -> tuple[float, float]:
@@ -25,9 +28,10 @@ def _pwm(truth: plant.TruthState) -> tuple[float, float]:
     return clamp(drive - steer), clamp(drive + steer)
 
 
-def _trajectory(internal_step_s: float) -> tuple[np.ndarray, np.ndarray]:
+@functools.lru_cache(maxsize=None)
+def _trajectory(internal_step_s: float | None, reseat: bool = True) -> tuple[np.ndarray, np.ndarray]:
     p = plant.Plant(plant.load_robot("seed"), seed=0, internal_step_s=internal_step_s,
-                    imu_noise_scale=0.0, imu_bias_scale=0.0)
+                    imu_noise_scale=0.0, imu_bias_scale=0.0, reseat_at_input_jumps=reseat)
     pitches, forces = [], []
     for _ in range(round(MANOEUVRE_S / 0.01)):
         result = p.step(*_pwm(p.truth()))
@@ -36,25 +40,39 @@ def _trajectory(internal_step_s: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array(pitches), np.array(forces)
 
 
-def test_one_millisecond_step_converges_to_the_fine_reference():
-    pitch_1ms, force_1ms = _trajectory(1e-3)
-    pitch_ref, force_ref = _trajectory(1e-4)
-    pitch_error_deg = math.degrees(np.max(np.abs(pitch_1ms - pitch_ref)))
-    force_error = np.max(np.linalg.norm(force_1ms - force_ref, axis=1))
-    swing_deg = math.degrees(np.ptp(pitch_ref))
-    print(f"1 ms vs 0.1 ms: max pitch error {pitch_error_deg:.4f} deg over a {swing_deg:.1f} deg swing, "
-          f"max IMU specific-force error {force_error:.4f} m/s^2")
-    assert pitch_error_deg < 0.25 and force_error < 0.3, (
-        f"1 ms internal step: pitch error {pitch_error_deg:.4f} deg (bound 0.25), "
-        f"IMU error {force_error:.4f} m/s^2 (bound 0.3) against the 0.1 ms reference")
+def _errors(internal_step_s: float | None, reseat: bool = True) -> tuple[float, float]:
+    """Largest pitch error (deg) and IMU specific-force error (m/s^2) against the 0.1 ms reference."""
+    pitch, force = _trajectory(internal_step_s, reseat)
+    pitch_ref, force_ref = _trajectory(REFERENCE_STEP_S)
+    return math.degrees(np.max(np.abs(pitch - pitch_ref))), float(np.max(np.linalg.norm(force - force_ref, axis=1)))
 
 
-def test_two_millisecond_step_is_measurably_worse():
-    pitch_2ms, _ = _trajectory(2e-3)
-    pitch_1ms, _ = _trajectory(1e-3)
-    pitch_ref, _ = _trajectory(1e-4)
-    error_2ms = np.max(np.abs(pitch_2ms - pitch_ref))
-    error_1ms = np.max(np.abs(pitch_1ms - pitch_ref))
-    print(f"2 ms vs 0.1 ms: max pitch error {math.degrees(error_2ms):.4f} deg")
-    assert error_2ms > 2 * error_1ms, (
-        f"halving the step should cut the error at least twofold (2 ms: {error_2ms:.2e} rad, 1 ms: {error_1ms:.2e} rad)")
+def test_default_step_converges_to_the_fine_reference():
+    pitch_error_deg, force_error = _errors(None)
+    swing_deg = math.degrees(np.ptp(_trajectory(REFERENCE_STEP_S)[0]))
+    print(f"\ndefault {plant.DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms vs 0.1 ms: max pitch error "
+          f"{pitch_error_deg:.4f} deg over a {swing_deg:.1f} deg swing, max IMU specific-force error {force_error:.4f} m/s^2")
+    assert pitch_error_deg < 0.03 and force_error < 0.15, (
+        f"default internal step: pitch error {pitch_error_deg:.4f} deg (bound 0.03), "
+        f"IMU error {force_error:.4f} m/s^2 (bound 0.15) against the 0.1 ms reference")
+
+
+def test_default_step_beats_one_millisecond_without_reseating():
+    """The former default (1 ms, the integrator carried across PWM changes) is worse on both counts."""
+    pitch_deg, force = _errors(None)
+    former_pitch_deg, former_force = _errors(1e-3, reseat=False)
+    print(f"\n1 ms without re-seating: {former_pitch_deg:.4f} deg, {former_force:.4f} m/s^2; "
+          f"default: {pitch_deg:.4f} deg, {force:.4f} m/s^2")
+    assert pitch_deg < former_pitch_deg / 5 and force < former_force, (
+        f"default ({pitch_deg:.4f} deg, {force:.4f} m/s^2) not clearly better than 1 ms without re-seating "
+        f"({former_pitch_deg:.4f} deg, {former_force:.4f} m/s^2)")
+
+
+@pytest.mark.parametrize("reseat,lowest_ratio,highest_ratio", [(True, 3.0, 6.0), (False, 1.5, 2.5)])
+def test_reseating_makes_the_pitch_error_second_order(reseat, lowest_ratio, highest_ratio):
+    """Halving the step cuts the error about fourfold with re-seating, only twofold without:
+    the PWM jump at every period start is a first-order error unless the integrator restarts."""
+    ratio = _errors(2e-3, reseat)[0] / _errors(1e-3, reseat)[0]
+    print(f"\nre-seating {reseat}: pitch error 2 ms / 1 ms = {ratio:.2f}")
+    assert lowest_ratio < ratio < highest_ratio, (
+        f"re-seating {reseat}: error ratio 2 ms / 1 ms = {ratio:.2f}, expected {lowest_ratio}..{highest_ratio}")

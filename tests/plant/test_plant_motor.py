@@ -48,10 +48,14 @@ def test_stall_torque_from_spin_up_matches_kt_v_over_r(robot):
 
 
 def test_current_starts_at_stall_current(robot):
-    first = _spin_up(robot, 1e-5, 1e-5)[0].truth
-    expected_a = robot.supply_voltage_v / robot.motor_resistance_ohm
-    assert first.motor_current_left_a == pytest.approx(expected_a, rel=1e-3), (
-        f"{robot.name}: current right after full PWM {first.motor_current_left_a:.4f} A, V / R = {expected_a:.4f} A")
+    """10 us after full PWM from rest the current is V / R, less the back-EMF of the speed
+    gained since: I(t) = V / R * exp(-t / tau) (0.17 % below V / R for the hobby motor)."""
+    t_s = 1e-5
+    first = _spin_up(robot, t_s, t_s)[0].truth
+    expected_a = robot.supply_voltage_v / robot.motor_resistance_ohm * np.exp(-t_s / _time_constant_s(robot))
+    assert first.motor_current_left_a == pytest.approx(expected_a, rel=1e-4), (
+        f"{robot.name}: current {t_s * 1e6:.0f} us after full PWM {first.motor_current_left_a:.5f} A, "
+        f"V / R exp(-t / tau) = {expected_a:.5f} A")
 
 
 def test_reported_voltage_is_pwm_fraction_of_supply(seed_robot):
@@ -76,3 +80,16 @@ def test_open_circuit_motor_neither_drives_nor_brakes(seed_robot):
     final = run(p, 255, 255, 0.2)[-1].truth
     assert final.wheel_speed_left_rad_s == pytest.approx(0.0, abs=1e-9) and final.motor_current_left_a == 0.0, (
         f"open circuit: wheel speed {final.wheel_speed_left_rad_s} rad/s and current {final.motor_current_left_a} A must be 0")
+
+
+def test_opening_the_circuit_mid_spin_up_leaves_the_wheel_coasting(robot):
+    """The drive torque and the back-EMF damping vanish together at the switch: a frictionless
+    wheel on the stand then keeps its speed. The integrator must not carry the spin-up's
+    acceleration across the switch (without re-seating the hobby wheel gained 39 %)."""
+    p = plant.Plant(_frictionless(robot), seed=0, contact="stand")
+    p.step(255, 255, 0.3 * _time_constant_s(robot))
+    before = p.truth().wheel_speed_left_rad_s
+    p.set_motor_circuit("open")
+    speeds = [p.step(0, 0, 0.002).truth.wheel_speed_left_rad_s for _ in range(5)]
+    drift = max(abs(speed - before) for speed in speeds) / before
+    assert drift < 1e-4, f"{robot.name}: a coasting wheel's speed moved by {drift:.2e} of {before:.3f} rad/s"
