@@ -231,10 +231,10 @@ class LockstepRunner:
                                   (sample.gyro_x, sample.gyro_y, sample.gyro_z))
 
         send()
-        actuator = self._reply("BALANCE_ACTUATOR", n, time_us, send)
+        actuator = self._reply("BALANCE_ACTUATOR", n, time_us, send, timed=True)
         # the plant steps while the firmware still packs and sends its BALANCE_STATE
         result = self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
-        state = self._reply("BALANCE_STATE", n, time_us, send)
+        state = self._reply("BALANCE_STATE", n, time_us, send, timed=False)
         self.log.append(truth, actuator, state)
         if actuator.flags & self.mav.dialect.BALANCE_STATUS_FAILSAFE_LINK:
             self.failsafes.append({"step": n, "time_s": time_us / 1e6, "reason": "HIL link timeout: motors off"})
@@ -273,16 +273,18 @@ class LockstepRunner:
             self._bad_frames_seen, self._damage_step = self.mav.bad_frames, self._step_now
         return self._damage_step is not None and self._step_now - self._damage_step < DAMAGE_MEMORY_STEPS
 
-    def _reply(self, kind: str, n: int, time_us: int, send: Callable[[], None]):
+    def _reply(self, kind: str, n: int, time_us: int, send: Callable[[], None], *, timed: bool):
         """The `kind` reply to step n; the sample is sent again when none comes within resend_s
-        (the firmware answers a repeated sample again without stepping twice)."""
+        (the firmware answers a repeated sample again without stepping twice). timed: its wait
+        is a latency sample (the first reply's only: the second is waited for after the plant
+        step, so it has mostly arrived and would read about 0)."""
         started, received, resends = time.monotonic(), [], 0
         while True:
             left_s, wait_s = started + self.reply_timeout_s - time.monotonic(), self.resend_s()
             sent_at = time.monotonic()
             reply = await_reply(self.mav, kind, n, time_us, max(0.0, min(wait_s, left_s)), self.telemetry, received)
             if reply is not None:
-                if resends == 0:
+                if timed and resends == 0:
                     self._latencies_s.append(time.monotonic() - sent_at)
                 return reply
             if left_s <= wait_s:

@@ -89,6 +89,20 @@ def _steps(runner, count: int):
     return sample
 
 
+def test_resend_latency_is_timed_on_the_first_reply_only(sim_only, firmware, plant_factory):
+    """The adaptive resend time of a damaged link comes from the latency of the reply that the
+    bench waits for with nothing else to do. The second reply arrives while the plant steps;
+    counting its ~0 wait halved the median and put the resend time on its 5 ms floor."""
+    link, runner = _boot_runner(firmware, plant_factory)
+    with link:
+        _steps(runner, 30)
+    latencies_ms = sorted(1e3 * s for s in runner._latencies_s)  # noqa: SLF001 (the estimate under test)
+    assert len(latencies_ms) == 30, f"{len(latencies_ms)} latencies timed in 30 steps, one per step expected"
+    assert latencies_ms[0] > 0.05, (
+        f"a first reply came back in {latencies_ms[0]:.3f} ms: the emulated step alone takes longer, "
+        f"so a wait that was no wait was timed ({latencies_ms[:5]})")
+
+
 def test_firmware_reboot_mid_ride_is_reported(sim_only, firmware, plant_factory):
     link, runner = _boot_runner(firmware, plant_factory)
     with link:
