@@ -281,8 +281,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
     ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
     ride.add_argument("--spin-us", type=float, default=500.0,
-                      help="poll the link this many microseconds before sleeping on it (default 500; 0 when the "
-                           "cores are shared with other jobs)")
+                      help="poll the link this many microseconds before sleeping on it, and in simavr the harness "
+                           "its pty as long for the next sample (default 500; 0 when the cores are shared with "
+                           "other jobs)")
     ride.add_argument("--json", action="store_true", help="print exactly one JSON object")
     _add_viewer_options(ride, ports=False)
     ride.set_defaults(func=cmd_ride)

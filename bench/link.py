@@ -178,12 +178,13 @@ class SimLink(SerialLink):
 def open_link(target: str, *, baud: int = DEFAULT_BAUD, firmware: Path | str | None = None, spin_s: float = 0.0,
               **sim_options) -> Link:
     """Open the transport that `target` names: `sim`, a device path, or a pyserial URL;
-    spin_s: poll a device this long before sleeping on it (SerialLink)."""
+    spin_s: poll a device this long before sleeping on it (SerialLink), and for `sim` the
+    harness polls its pty as long for the next sample."""
     if target == "sim":
         from bench.sim import SimHarness, build_firmware
 
         # no ELF named: the checkout's own firmware, rebuilt when stale
-        harness = SimHarness(Path(firmware) if firmware else build_firmware(baud), **sim_options)
+        harness = SimHarness(Path(firmware) if firmware else build_firmware(baud), spin_s=spin_s, **sim_options)
         harness.start()
         return SimLink(harness, baud, spin_s)
     if _is_device_path(target) and not os.path.exists(target):

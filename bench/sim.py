@@ -82,11 +82,14 @@ class SimHarness:
     """One simavr instance running one ELF, with its own pty, stats file and optional EEPROM file."""
 
     def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
-                 step_log: bool = False, exact_stack: bool = False, extra_args: tuple[str, ...] = ()):
+                 step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
+                 extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
-        stack high-water (about 1.4x slower; without it min_sp is None)."""
+        stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
+        poll for the next sample this long before blocking (faster replies, a busy core)."""
         self.elf = Path(elf)
         self.exact_stack = exact_stack
+        self.spin_s = spin_s
         self.eeprom = Path(eeprom) if eeprom else None
         self.free_run = free_run
         self.step_log = step_log
@@ -115,6 +118,8 @@ class SimHarness:
             cmd += ["--step-log", str(self.step_log_path)]
         if self.exact_stack:
             cmd.append("--exact-stack")
+        if self.spin_s > 0:
+            cmd += ["--spin-us", str(min(100_000, round(self.spin_s * 1e6)))]
         return cmd + list(self.extra_args)
 
     def start(self) -> "SimHarness":

@@ -86,6 +86,7 @@ typedef struct options {
 	uint64_t max_cycles;       /* --max-cycles, 0 = unlimited */
 	const char *profile_file;  /* --profile: cycles per flash address at exit */
 	int exact_stack;           /* --exact-stack: one instruction per avr_run(), SP after each */
+	uint64_t spin_ns;          /* --spin-us: lockstep, poll this long for input before blocking */
 } options_t;
 
 typedef struct harness {
@@ -197,6 +198,7 @@ static const char usage_text[] =
 	"  --max-cycles N     stop after N emulated cycles\n"
 	"  --profile FILE     write \"byte_address cycles\" per executed instruction at exit\n"
 	"  --exact-stack      sample SP after every instruction (min_sp, stack_bytes_max); slower\n"
+	"  --spin-us N        lockstep: poll the pty up to N us for the next sample before blocking\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -224,6 +226,16 @@ static int parse_freq(const char *text, uint32_t *freq_hz)
 	return 0;
 }
 
+/* Parses --spin-us: 0..100000 us (at most 0.1 s of polling per wait), into ns. */
+static int parse_spin_us(const char *text, uint64_t *spin_ns)
+{
+	uint64_t us;
+	if (parse_u64(text, &us) < 0 || us > 100000)
+		return -1;
+	*spin_ns = us * 1000u;
+	return 0;
+}
+
 /* Applies one long option; returns 0, or -1 after reporting a bad value. */
 static int apply_option(options_t *opt, const char *name, const char *value)
 {
@@ -242,6 +254,9 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 	} else if (!strcmp(name, "max-cycles") && parse_u64(value, &opt->max_cycles) < 0) {
 		report("--max-cycles wants a cycle count such as 1000000, not '%s'", value);
 		return -1;
+	} else if (!strcmp(name, "spin-us") && parse_spin_us(value, &opt->spin_ns) < 0) {
+		report("--spin-us wants microseconds from 0 to 100000 such as 500, not '%s'", value);
+		return -1;
 	}
 	return 0;
 }
@@ -255,7 +270,8 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		{ "stats", required_argument, 0, 0 }, { "step-log", required_argument, 0, 0 },
 		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
 		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
-		{ "exact-stack", no_argument, 0, 0 }, { "help", no_argument, 0, 'h' },
+		{ "exact-stack", no_argument, 0, 0 }, { "spin-us", required_argument, 0, 0 },
+		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
 	*opt = (options_t){ .mcu = "atmega328p", .freq_hz = 16000000 };
@@ -589,6 +605,20 @@ static int waiting_for_host(const harness_t *h)
 
 static int dump_stats(harness_t *h);
 
+/* --spin-us: polls the pty without blocking until input, a signal, the deadline or the spin
+ * time is up. A blocking wait's wake-up costs this VM ~100 us a step (its idle vCPU halts). */
+static void spin_for_input(harness_t *h, uint64_t deadline)
+{
+	if (!h->opt.spin_ns || h->lockstep_silent)
+		return;
+	uint64_t until = now_ns() + h->opt.spin_ns;
+	if (until > deadline)
+		until = deadline;
+	while (!bq_len(&h->link.to_avr) && !h->exit_signal && !h->link.closed && !h->reset_requested &&
+			!h->dump_requested && now_ns() < until)
+		io_wait(h, 0);
+}
+
 /* Lockstep: the AVR sleeps with its UART idle, so it waits for the bench. Hand it the
  * queued input at this very cycle, waiting (emulated time stopped) up to the grace for
  * some to arrive; the sleep is then taken back. Input thus enters at an emulated instant
@@ -597,6 +627,7 @@ static int dump_stats(harness_t *h);
 static int lockstep_feed(harness_t *h, avr_cycle_count_t sleep_cycles)
 {
 	uint64_t deadline = now_ns() + (h->lockstep_silent ? 0 : LOCKSTEP_GRACE_NS);
+	spin_for_input(h, deadline);
 	while (!bq_len(&h->link.to_avr) && !h->exit_signal && !h->link.closed && !h->reset_requested) {
 		uint64_t now = now_ns();
 		if (now >= deadline)

@@ -36,6 +36,14 @@ def test_two_rides_are_bit_identical(hil):
                     f"{first.summary.record} vs {second.summary.record}")
 
 
+def test_polling_on_both_ends_does_not_change_the_ride(hil):
+    """spin_s makes the bench and the harness poll instead of sleeping: only wall time may change."""
+    sleeping = hil("default", duration_s=1.0, spin_s=0.0)
+    polling = hil("default", duration_s=1.0, spin_s=0.0005)
+    assert Path(sleeping.summary.record).read_bytes() == Path(polling.summary.record).read_bytes(), (
+        f"polling changed the recording: {sleeping.summary.record} vs {polling.summary.record}")
+
+
 def test_a_different_seed_gives_a_different_ride(hil):
     first = hil("default", duration_s=1.0, seed=1)
     other = hil("default", duration_s=1.0, seed=2)
