@@ -24,6 +24,7 @@ import contextlib
 import dataclasses
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -33,18 +34,48 @@ from bench.errors import BenchError
 from bench.runner import WARMUP_S
 from bench.link import DEFAULT_BAUD, open_link
 from bench.mav import Mav
+from bench.options import baud as _baud, duration as _duration, number as _number, port as _port, seed as _seed
+from bench.scenario import PARAM_VALUES, param_ok
 
 EXIT_ERROR = 2
 
 
 class OptionError(BenchError):
-    """Options that make sense alone but not together."""
+    """Options that make sense alone but not together, or an output the bench cannot write."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are the bench's one line: `bench: ...` on stderr, exit status 2."""
+
+    def error(self, message: str):
+        self.exit(EXIT_ERROR, f"bench: {message} (see {self.prog} --help)\n")
+
+
+def _check_output(path: Path, option: str, example: str) -> None:
+    """OptionError naming option unless path can become a file: not a directory, under a writable one."""
+    if path.is_dir():
+        raise OptionError(f"{option} {path} is a directory: give a file in it, e.g. {path / example}")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise OptionError(f"{option} {path}: {folder} is a file, not a directory")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise OptionError(f"{option} {path}: no permission to write in {folder}")
+
+
+def _check_outputs(args: argparse.Namespace, record: Path | None) -> None:
+    """The --record and --rrd files, checked before anything starts."""
+    if record is not None:
+        _check_output(record, "--record", "ride.tlog")
+    if getattr(args, "rrd", None):
+        _check_output(Path(args.rrd), "--rrd", "ride.rrd")
 
 
 def _add_target_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", default="sim",
                         help="sim (the built firmware in simavr), a serial device, or a pyserial URL (default: sim)")
-    parser.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
+    parser.add_argument("--baud", type=_baud, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
     parser.add_argument("--firmware", help="AVR ELF to run with --target sim (default: build the checkout's firmware)")
 
 
@@ -85,12 +116,11 @@ def _print_boot(result: dict) -> None:
 
 def _parse_set(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
-    try:
-        number = float(value)
-    except ValueError:
-        number = math.nan
-    if not sep or not name or not math.isfinite(number):
+    number = _number(value)
+    if not sep or not name or number is None or not math.isfinite(number):
         raise argparse.ArgumentTypeError(f"--set {text!r}: expected NAME=NUMBER, e.g. --set R_ANGLE=0.05")
+    if not param_ok(number):
+        raise argparse.ArgumentTypeError(f"--set {text!r}: the value must be {PARAM_VALUES}")
     return name.strip().upper(), number
 
 
@@ -134,6 +164,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
     from bench.ride import RideSpec, run_ride
 
     record = Path(args.record) if args.record else _default_record(args)
+    _check_outputs(args, record)
     record.parent.mkdir(parents=True, exist_ok=True)
     view = _ride_view(args, record)
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
@@ -166,14 +197,18 @@ def _ride_view(args: argparse.Namespace, record: Path):
     return RideView(output_from_args(args), record.stem)
 
 
+MIN_SPEED = 1e-3    # slower than this a replay of a 10 s ride would take more than 2 hours
+
+
 def _speed(text: str) -> float:
-    try:
-        speed = float(text)
-    except ValueError:
-        speed = math.nan
-    if not (math.isfinite(speed) and speed >= 0):
-        raise argparse.ArgumentTypeError(f"--speed {text!r}: expected a number >= 0 (0: as fast as possible)")
+    speed = _number(text)
+    if speed is None or not (math.isfinite(speed) and (speed == 0 or speed >= MIN_SPEED)):
+        raise argparse.ArgumentTypeError(f"--speed {text!r}: expected 0 (as fast as possible) or a number "
+                                         f">= {MIN_SPEED:g}")
     return speed
+
+
+_INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -184,6 +219,11 @@ def cmd_replay(args: argparse.Namespace) -> int:
                               "into rerun: give one or the other")
         from bench.replay import cmd_replay_into
         return cmd_replay_into(args)
+    given = [option for option, dest in _INTO_ONLY if getattr(args, dest) not in (None, False)]
+    if given:
+        raise OptionError(f"bench replay: {', '.join(given)} {'apply' if len(given) > 1 else 'applies'} only with "
+                          f"--into sim|DEVICE (a replay into the firmware); without --into the recording goes into rerun")
+    _check_outputs(args, None)
     from bench.replay_view import cmd_replay_view
     return cmd_replay_view(args)
 
@@ -191,6 +231,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def cmd_view(args: argparse.Namespace) -> int:
     """`bench view`: live telemetry of a target into rerun, recorded to a tlog."""
     from bench.replay_view import cmd_view as view
+
+    _check_outputs(args, Path(args.record) if args.record else None)
     return view(args)
 
 
@@ -201,8 +243,8 @@ def _add_viewer_options(parser: argparse.ArgumentParser, *, ports: bool = True) 
                        help="serve the rerun web viewer (headless machines): the URL is printed on stderr")
     group.add_argument("--rrd", metavar="OUT.rrd", help="save a rerun recording to OUT.rrd")
     if ports:   # defaults in bench.viewer (not imported here: rerun takes most of a second to import)
-        parser.add_argument("--web-port", type=int, help="HTTP port of the web viewer with --serve (default: 9090)")
-        parser.add_argument("--grpc-port", type=int,
+        parser.add_argument("--web-port", type=_port, help="HTTP port of the web viewer with --serve (default: 9090)")
+        parser.add_argument("--grpc-port", type=_port,
                             help="gRPC port the web viewer reads from with --serve (default: 9876)")
 
 
@@ -210,7 +252,7 @@ def _add_view_parser(sub) -> None:
     view = sub.add_parser("view", help="live telemetry into rerun, every frame recorded to a tlog")
     _add_target_options(view)
     view.add_argument("--record", help="tlog to write (default: rides/view-DATE-TIME.tlog)")
-    view.add_argument("--duration", type=float, help="stop after this many seconds (default: at Ctrl-C)")
+    view.add_argument("--duration", type=_duration, help="stop after this many seconds (default: at Ctrl-C)")
     _add_viewer_options(view)
     view.set_defaults(func=cmd_view)
 
@@ -220,7 +262,7 @@ def _add_replay_parser(sub) -> None:
     replay.add_argument("file", metavar="FILE.tlog", help="the recording")
     replay.add_argument("--into", metavar="sim|DEVICE", help="replay the sensor samples into this firmware target")
     replay.add_argument("--firmware", help="AVR ELF to run with --into sim (default: build the checkout's firmware)")
-    replay.add_argument("--baud", type=int, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
+    replay.add_argument("--baud", type=_baud, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
     replay.add_argument("--json", action="store_true", help="with --into: print exactly one JSON object")
     replay.add_argument("--tolerance", type=float, help="with --into: largest difference that still passes")
     replay.add_argument("--set", action="append", type=_parse_set, metavar="NAME=VALUE",
@@ -265,17 +307,17 @@ def _print_link(link: dict) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `bench` command."""
-    parser = argparse.ArgumentParser(prog="bench", description="balancebot HIL bench")
+    parser = _Parser(prog="bench", description="balancebot HIL bench")
     sub = parser.add_subparsers(dest="command", required=True)
     ride = sub.add_parser("ride", help="the firmware balances the simulated robot, in lockstep")
     _add_target_options(ride)
     ride.add_argument("--robot", default="seed", help="robot name (plant/robots) or TOML file (default: seed)")
     ride.add_argument("--scenario", default="default",
                       help="scenario name (bench/scenarios) or TOML file (default: default)")
-    ride.add_argument("--duration", type=float, help="simulated seconds (default: the scenario's, else 10)")
+    ride.add_argument("--duration", type=_duration, help="simulated seconds (default: the scenario's, else 10)")
     ride.add_argument("--set", action="append", type=_parse_set, metavar="NAME=VALUE",
                       help="firmware parameter for this ride (repeatable; wins over the scenario's)")
-    ride.add_argument("--seed", type=int, default=1, help="seed of the plant's noise (default: 1)")
+    ride.add_argument("--seed", type=_seed, default=1, help="seed of the plant's noise (default: 1)")
     ride.add_argument("--fault", action="append", type=_parse_fault, metavar="NAME=VALUE",
                       help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
                            "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")

@@ -19,6 +19,24 @@ import serial
 from bench.errors import LinkError
 
 DEFAULT_BAUD = 1_000_000
+F_CPU_HZ = 16_000_000          # the Nano's clock (firmware/Makefile F_CPU)
+BAUD_TOLERANCE = 0.025         # 8N1 survives a few percent; 115200 is 2.1 % off at 16 MHz
+
+
+def baud_problem(baud: int) -> str | None:
+    """Why the firmware's UART cannot run at baud, or None when it can: uart_begin() sets U2X and
+    UBRR = (F_CPU / 4 / baud - 1) / 2 (12 bits), giving F_CPU / (8 (UBRR + 1)), within BAUD_TOLERANCE."""
+    if baud <= 0:
+        return "a baud rate must be > 0 (the firmware is built for 1000000 or 115200)"
+    quarter = F_CPU_HZ // 4 // baud
+    ubrr = (quarter - 1) // 2
+    if quarter < 1 or ubrr > 4095:
+        return f"the firmware's UART cannot divide {F_CPU_HZ // 1_000_000} MHz to it (from 489 to 2000000 baud)"
+    actual = F_CPU_HZ / (8 * (ubrr + 1))
+    if abs(actual - baud) > BAUD_TOLERANCE * baud:
+        return (f"the firmware's UART would run at {actual:.0f} baud from {F_CPU_HZ // 1_000_000} MHz, "
+                f"{abs(actual / baud - 1):.1%} off (at most {BAUD_TOLERANCE:.1%}: e.g. 115200, 500000, 1000000)")
+    return None
 
 
 class Link(ABC):

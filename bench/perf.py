@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from bench import options
 from bench.link import DEFAULT_BAUD, SimLink, open_link
 from bench.mav import Mav
 from bench.ride import RideSpec, plant_for
@@ -418,10 +419,10 @@ def print_report(out: dict) -> None:
 def add_parser(sub) -> None:
     """The `bench perf` subcommand."""
     perf = sub.add_parser("perf", help="benchmarks: closed loop and its parts, cycles, sizes, replay")
-    perf.add_argument("--duration", type=float, default=20.0, help="simulated seconds of the ride (default 20)")
+    perf.add_argument("--duration", type=options.duration, default=20.0, help="simulated seconds of the ride (default 20)")
     perf.add_argument("--scenario", default="stand", help="scenario of the ride (default: stand, the full 20 s)")
     perf.add_argument("--robot", default="seed")
-    perf.add_argument("--baud", type=int, default=DEFAULT_BAUD)
+    perf.add_argument("--baud", type=options.baud, default=DEFAULT_BAUD)
     perf.add_argument("--replay-minutes", type=float, default=10.0, help="length of the .rrd replay (default 10)")
     perf.add_argument("--suite", action="store_true", help="also time tests/hil with 1 and 2 xdist workers")
     perf.add_argument("--skip-firmware", action="store_true", help="no cycle or size tables")

@@ -58,18 +58,32 @@ class Recording:
     damage: str | None = None
 
 
+def same_value(recorded: float, replayed: float, tolerance: float) -> bool:
+    """True when replayed matches recorded within tolerance. NaN matches only NaN and an
+    infinity only itself: a value that turned non-finite on one side is a divergence."""
+    if math.isfinite(recorded) and math.isfinite(replayed):
+        return abs(replayed - recorded) <= tolerance
+    return (math.isnan(recorded) and math.isnan(replayed)) or recorded == replayed
+
+
 @dataclass
 class FieldDiff:
-    """Largest and RMS difference of one field over the compared steps."""
+    """Largest and RMS difference of one field over the compared steps, and how many steps
+    were non-finite on one side only (those have no difference to add up)."""
 
     max_abs: float = 0.0
     rms: float = 0.0
     count: int = 0
+    nonfinite: int = 0
     _sum_sq: float = field(default=0.0, repr=False)
 
-    def add(self, difference: float) -> None:
-        """One compared step's difference."""
+    def add(self, recorded: float, replayed: float) -> None:
+        """One compared step's pair of values."""
         self.count += 1
+        if not (math.isfinite(recorded) and math.isfinite(replayed)):
+            self.nonfinite += not same_value(recorded, replayed, 0.0)
+            return
+        difference = replayed - recorded
         self._sum_sq += difference * difference
         self.max_abs = max(self.max_abs, abs(difference))
         self.rms = math.sqrt(self._sum_sq / self.count)
@@ -171,9 +185,9 @@ class Replayer:
         self.compared += 1
         changed = {}
         for name, (recorded, replayed) in values.items():
-            self.diffs[name].add(replayed - recorded)
-            if abs(replayed - recorded) > self.tolerance:
-                changed[name] = {"recorded": recorded, "replayed": replayed}
+            self.diffs[name].add(recorded, replayed)
+            if not same_value(recorded, replayed, self.tolerance):
+                changed[name] = {"recorded": _json_number(recorded), "replayed": _json_number(replayed)}
         if changed and self.first is None:
             self.first = {"step": n, "time_s": sample.time_us / 1e6, "fields": changed}
 
@@ -197,11 +211,17 @@ def replay_into(path: Path, target: str, *, baud: int, firmware: Path | None, ov
         replayer = Replayer(Mav(link), recording, tolerance)
         params = replayer.boot(overrides)
         replayer.run(hil_stamps(recording, params["LOOP_MS"]), progress)
-    fields_out = {name: {"max_abs": d.max_abs, "rms": d.rms} for name, d in replayer.diffs.items() if d.count}
+    fields_out = {name: {"max_abs": d.max_abs, "rms": d.rms, "nonfinite": d.nonfinite}
+                  for name, d in replayer.diffs.items() if d.count}
     return ReplayReport(recording=str(path), source=recording.source, steps=len(recording.samples),
                         compared=replayer.compared, tolerance=tolerance, passed=replayer.first is None,
                         first_divergence=replayer.first, fields=fields_out, params=params,
                         damage=recording.damage, wall_time_s=time.monotonic() - started)
+
+
+def _json_number(value: float) -> float | str:
+    """value, or "nan"/"inf"/"-inf" for a non-finite one (JSON has no such numbers)."""
+    return value if math.isfinite(value) else repr(value)
 
 
 def _print_report(report: ReplayReport) -> None:
@@ -211,11 +231,16 @@ def _print_report(report: ReplayReport) -> None:
           f"{verdict} (tolerance {report.tolerance:g})")
     if report.first_divergence:
         first = report.first_divergence
-        changes = ", ".join(f"{k} {v['recorded']:.6g} -> {v['replayed']:.6g}" for k, v in first["fields"].items())
+        changes = ", ".join(f"{k} {_shown(v['recorded'])} -> {_shown(v['replayed'])}" for k, v in first["fields"].items())
         print(f"  first divergence at step {first['step']} (t = {first['time_s']:.2f} s): {changes}")
     for name, d in report.fields.items():
-        if d["max_abs"] > 0:
-            print(f"  {name:<12} max |diff| {d['max_abs']:.6g}, rms {d['rms']:.6g}")
+        if d["max_abs"] > 0 or d["nonfinite"]:
+            nonfinite = f", non-finite on one side at {d['nonfinite']} steps" if d["nonfinite"] else ""
+            print(f"  {name:<12} max |diff| {d['max_abs']:.6g}, rms {d['rms']:.6g}{nonfinite}")
+
+
+def _shown(value: float | str) -> str:
+    return value if isinstance(value, str) else f"{value:.6g}"
 
 
 def cmd_replay_into(args) -> int:
@@ -232,7 +257,7 @@ def cmd_replay_into(args) -> int:
     if report.damage:
         print(f"bench: {path}: replayed up to the {report.damage}", file=sys.stderr)
     if args.json:
-        print(json.dumps(asdict(report)))
+        print(json.dumps(asdict(report), allow_nan=False))
     else:
         _print_report(report)
     return 0 if report.passed else EXIT_DIVERGED

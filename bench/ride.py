@@ -5,6 +5,7 @@ the regression suite drive the firmware through exactly the same code.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -12,7 +13,7 @@ from pathlib import Path
 from typing import Callable
 
 from bench.faults import FaultyLink, LinkFaults
-from bench.link import DEFAULT_BAUD, SimLink, open_link
+from bench.link import DEFAULT_BAUD, LinkError, SimLink, open_link
 from bench.mav import Mav
 from bench.runner import FAULTY_REPLY_TIMEOUT_S, LockstepRunner, Recorder, RideError, RideSummary, summarize
 from bench.scenario import Scenario, load_scenario
@@ -22,6 +23,7 @@ DEFAULT_DURATION_S = 10.0
 # sample within about a millisecond, and the wake-up from a sleep costs 10-15 % of the
 # ride on this VM. It keeps a core busy meanwhile: parallel test workers turn it off.
 DEFAULT_SPIN_S = 0.0005
+LEFTOVER_QUIET_S = 0.1   # after a RideError, frames still coming this soon are recorded too
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,13 @@ def _max_step_cycles(link) -> int | None:
     return None
 
 
+def _record_what_is_left(mav: Mav) -> None:
+    """After a RideError, take the frames already read or still coming (a reboot's STATUSTEXT)
+    off the link, so that they reach the recording and the taps; a dead link is not an error."""
+    with contextlib.suppress(LinkError, OSError):
+        mav.drain(LEFTOVER_QUIET_S)
+
+
 def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None) -> Ride:
     """Run one ride; RideError (and the link's errors) when it cannot run. A fall is a result."""
     scenario = load_scenario(spec.scenario)
@@ -89,14 +98,18 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
             if faults is not None and faults.active:
                 link = FaultyLink(link, faults).disarm()    # the faults start with the first step
             runner = LockstepRunner(Mav(link), model, recorder=recorder, taps=spec.taps)
-            params = runner.boot({**scenario.params, **spec.overrides})
-            if isinstance(link, FaultyLink):
-                link.arm()
-                runner.reply_timeout_s = FAULTY_REPLY_TIMEOUT_S
-            if spec.reply_timeout_s is not None:
-                runner.reply_timeout_s = spec.reply_timeout_s
-            started = time.monotonic()
-            balanced = runner.run(duration_s, progress)
+            try:
+                params = runner.boot({**scenario.params, **spec.overrides})
+                if isinstance(link, FaultyLink):
+                    link.arm()
+                    runner.reply_timeout_s = FAULTY_REPLY_TIMEOUT_S
+                if spec.reply_timeout_s is not None:
+                    runner.reply_timeout_s = spec.reply_timeout_s
+                started = time.monotonic()
+                balanced = runner.run(duration_s, progress)
+            except RideError:
+                _record_what_is_left(runner.mav)
+                raise
             wall_s = time.monotonic() - started
             cycles = _max_step_cycles(getattr(link, "inner", link))
     finally:

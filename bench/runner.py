@@ -77,11 +77,12 @@ class StepLog:
 
 class Recorder:
     """A Mav tap that writes every frame into a tlog, stamped with `now_us` (a ride sets it to
-    the current step's simulated time) or, given clock_us, with what that clock says."""
+    the current step's simulated time) or, given clock_us, with what that clock says. The file
+    is created at the first frame: a ride whose link never opens keeps an older recording."""
 
     def __init__(self, path: Path, clock_us: Callable[[], int] | None = None):
         self.path = Path(path)
-        self.writer = TlogWriter(self.path)
+        self.writer = TlogWriter(self.path, lazy=True)
         self.now_us = 0
         self.clock_us = clock_us
 

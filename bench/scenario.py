@@ -38,6 +38,7 @@ from pathlib import Path
 
 from bench.errors import BenchError
 from bench.faults import LinkFaultError, LinkFaults
+from plant.disturbance import FAULT_KINDS, SENSORS
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 _TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params",
@@ -47,6 +48,11 @@ _INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw
 _PUSH_KEYS = {"at_s", "force_n", "duration_s", "height_m"}
 _FAULT_KEYS = {"sensor", "kind", "t0_s", "t1_s", "offset_counts"}
 CONTACTS = ("rolling", "penalty", "stand")
+MIN_DURATION_S = 0.01        # one control step at the firmware's default LOOP_MS (10 ms)
+MAX_DURATION_S = 1e6         # 11.6 days of simulated time: anything longer is a typo
+DURATIONS = f"from {MIN_DURATION_S} s (one 10 ms control step) to {MAX_DURATION_S:.0f} s"
+FLOAT32_MAX = 3.4028234663852886e38   # a parameter travels as a MAVLink float32 (PARAM_SET)
+PARAM_VALUES = f"a finite number with |value| <= {FLOAT32_MAX:.8g} (a MAVLink float32)"
 
 
 class ScenarioError(BenchError):
@@ -108,6 +114,16 @@ class Scenario:
             plant.add_sensor_fault(fault.sensor, fault.kind, fault.t0_s, fault.t1_s, fault.offset_counts)
 
 
+def duration_ok(seconds: float) -> bool:
+    """True when seconds can be a ride's duration (DURATIONS)."""
+    return math.isfinite(seconds) and MIN_DURATION_S <= seconds <= MAX_DURATION_S
+
+
+def param_ok(value: float) -> bool:
+    """True when value can be sent as a firmware parameter (PARAM_VALUES)."""
+    return math.isfinite(value) and abs(value) <= FLOAT32_MAX
+
+
 def list_scenarios() -> list[str]:
     """Names of the scenarios shipped with the bench."""
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
@@ -141,13 +157,44 @@ def _number(where: str, key: str, value) -> float:
     return float(value)
 
 
+def _choice(where: str, key: str, value, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ScenarioError(f"{where}: {key} {value!r} is not one of {', '.join(allowed)}")
+    return value
+
+
+def _table(where: str, data: dict, key: str) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: {key} must be a table ([{key}] and its keys), got {value!r}")
+    return value
+
+
+def _tables(where: str, data: dict, key: str) -> list[dict]:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(table, dict) for table in value):
+        raise ScenarioError(f"{where}: {key} must be an array of tables ([[{key}]] blocks), got {value!r}")
+    return value
+
+
 def _pushes(where: str, tables: list) -> tuple[Push, ...]:
     pushes = []
     for i, table in enumerate(tables):
         here = f"{where} [[push]] #{i + 1}"
         _check_keys(here, table, _PUSH_KEYS, {"at_s", "force_n", "duration_s"})
-        pushes.append(Push(**{k: _number(here, k, v) for k, v in table.items()}))
+        values = {k: _number(here, k, v) for k, v in table.items()}
+        if values["duration_s"] <= 0:
+            raise ScenarioError(f"{here}: duration_s must be > 0 (seconds the force lasts), got {values['duration_s']!r}")
+        pushes.append(Push(**values))
     return tuple(pushes)
+
+
+def _offset_counts(where: str, value) -> tuple[int, int, int]:
+    whole = isinstance(value, list) and len(value) == 3 and all(
+        isinstance(c, int) and not isinstance(c, bool) or isinstance(c, float) and c.is_integer() for c in value)
+    if not whole:
+        raise ScenarioError(f"{where}: offset_counts must be 3 whole numbers of raw counts [x, y, z], got {value!r}")
+    return tuple(int(c) for c in value)
 
 
 def _faults(where: str, tables: list) -> tuple[SensorFault, ...]:
@@ -155,42 +202,71 @@ def _faults(where: str, tables: list) -> tuple[SensorFault, ...]:
     for i, table in enumerate(tables):
         here = f"{where} [[sensor_fault]] #{i + 1}"
         _check_keys(here, table, _FAULT_KEYS, {"sensor", "kind", "t0_s", "t1_s"})
-        offset = tuple(int(c) for c in table.get("offset_counts", (0, 0, 0)))
-        faults.append(SensorFault(str(table["sensor"]), str(table["kind"]), _number(here, "t0_s", table["t0_s"]),
-                                  _number(here, "t1_s", table["t1_s"]), offset))
+        t0_s, t1_s = _number(here, "t0_s", table["t0_s"]), _number(here, "t1_s", table["t1_s"])
+        if t1_s <= t0_s:
+            raise ScenarioError(f"{here}: t1_s must be after t0_s, got t0_s = {t0_s!r}, t1_s = {t1_s!r}")
+        faults.append(SensorFault(_choice(here, "sensor", table["sensor"], SENSORS),
+                                  _choice(here, "kind", table["kind"], FAULT_KINDS), t0_s, t1_s,
+                                  _offset_counts(here, table.get("offset_counts", [0, 0, 0]))))
     return tuple(faults)
+
+
+def _read(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 TOML file ({exc.reason} at byte {exc.start})") from exc
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"{path}: {exc}") from exc
+
+
+def _duration(where: str, value) -> float | None:
+    if value is None:
+        return None
+    seconds = _number(where, "duration_s", value)
+    if not duration_ok(seconds):
+        raise ScenarioError(f"{where}: duration_s must be {DURATIONS}, got {value!r}")
+    return seconds
+
+
+def _noise_scale(where: str, value) -> float:
+    scale = _number(where, "noise_scale", value)
+    if scale < 0:
+        raise ScenarioError(f"{where}: noise_scale must be >= 0 (1: the datasheet's noise), got {value!r}")
+    return scale
+
+
+def _param(where: str, key: str, value) -> float:
+    number = _number(where, key, value)
+    if not param_ok(number):
+        raise ScenarioError(f"{where}: {key} must be {PARAM_VALUES}, got {value!r}")
+    return number
 
 
 def load_scenario(name_or_path: str) -> Scenario:
     """A shipped scenario by name, or a scenario file by path; ScenarioError when unusable."""
     path = _resolve(name_or_path)
     where = str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise ScenarioError(f"{where}: {exc}") from exc
+    data = _read(path)
     _check_keys(where, data, _TOP_KEYS)
-    initial = data.get("initial", {})
+    initial = _table(where, data, "initial")
     _check_keys(f"{where} [initial]", initial, _INITIAL_KEYS)
-    ground, imu, params = data.get("ground", {}), data.get("imu", {}), data.get("params", {})
+    ground, imu, params = _table(where, data, "ground"), _table(where, data, "imu"), _table(where, data, "params")
     _check_keys(f"{where} [ground]", ground, {"slope_deg", "contact"})
-    contact = str(ground.get("contact", "rolling"))
-    if contact not in CONTACTS:
-        raise ScenarioError(f"{where} [ground]: contact {contact!r} is not one of {', '.join(CONTACTS)}")
+    contact = _choice(f"{where} [ground]", "contact", ground.get("contact", "rolling"), CONTACTS)
     _check_keys(f"{where} [imu]", imu, {"noise_scale"})
-    duration = data.get("duration_s")
     return Scenario(
         name=path.stem,
         description=str(data.get("description", "")),
-        duration_s=_number(where, "duration_s", duration) if duration is not None else None,
+        duration_s=_duration(where, data.get("duration_s")),
         initial={k: _number(f"{where} [initial]", k, v) for k, v in initial.items()},
-        pushes=_pushes(where, data.get("push", [])),
-        faults=_faults(where, data.get("sensor_fault", [])),
+        pushes=_pushes(where, _tables(where, data, "push")),
+        faults=_faults(where, _tables(where, data, "sensor_fault")),
         slope_deg=_number(f"{where} [ground]", "slope_deg", ground.get("slope_deg", 0.0)),
         contact=contact,
-        noise_scale=_number(f"{where} [imu]", "noise_scale", imu.get("noise_scale", 1.0)),
-        params={str(k): _number(f"{where} [params]", k, v) for k, v in params.items()},
-        link_faults=_link_faults(where, data.get("link_faults")),
+        noise_scale=_noise_scale(f"{where} [imu]", imu.get("noise_scale", 1.0)),
+        params={str(k): _param(f"{where} [params]", k, v) for k, v in params.items()},
+        link_faults=_link_faults(where, _table(where, data, "link_faults") if "link_faults" in data else None),
     )
 
 

@@ -24,9 +24,11 @@ STAMP = struct.Struct(">Q")
 class TlogWriter:
     """Append (time_us, frame) records to a .tlog, flushed every FLUSH_PERIOD_S of wall time."""
 
-    def __init__(self, path: Path | str):
+    def __init__(self, path: Path | str, *, lazy: bool = False):
+        """lazy: create (or truncate) the file at the first record, so that a run that fails
+        before any frame leaves an earlier file of that name as it was."""
         self.path = Path(path)
-        self._file = open(self.path, "wb")
+        self._file = None if lazy else open(self.path, "wb")
         self._lock = threading.Lock()
         self._closed = threading.Event()
         self.records = 0
@@ -36,20 +38,22 @@ class TlogWriter:
     def write(self, time_us: int, frame: bytes) -> None:
         """One record: the frame stamped with time_us (simulated or firmware time)."""
         with self._lock:
+            if self._file is None:
+                self._file = open(self.path, "wb")
             self._file.write(STAMP.pack(time_us) + frame)
             self.records += 1
 
     def _flush_periodically(self) -> None:
         while not self._closed.wait(FLUSH_PERIOD_S):
             with self._lock:
-                if not self._file.closed:
+                if self._file is not None and not self._file.closed:
                     self._file.flush()
 
     def close(self) -> None:
         """Flush and close (idempotent)."""
         self._closed.set()
         with self._lock:
-            if not self._file.closed:
+            if self._file is not None and not self._file.closed:
                 self._file.close()
 
     def __enter__(self) -> "TlogWriter":

@@ -14,6 +14,7 @@ exudyn is imported here only, when a model is built.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 from dataclasses import dataclass
@@ -36,6 +37,18 @@ _AXLE_FRAME = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 class PlantSolverError(RuntimeError):
     """The time integration did not converge for a step."""
+
+
+@contextlib.contextmanager
+def _interruptible():
+    """Ctrl-C inside exudyn surfaces as a SystemError caused by KeyboardInterrupt ("returned a
+    result with an exception set"): give the caller the KeyboardInterrupt itself."""
+    try:
+        yield
+    except SystemError as exc:
+        if isinstance(exc.__cause__, KeyboardInterrupt):
+            raise KeyboardInterrupt from None
+        raise
 
 
 @dataclass(frozen=True)
@@ -261,6 +274,10 @@ class Multibody:
         If an input jumped since the last call (motor torque or damping, push), the integrator
         is first re-seated on the accelerations the new inputs give (see `_reseat`).
         """
+        with _interruptible():
+            self._advance(dt_s)
+
+    def _advance(self, dt_s: float) -> None:
         inputs = self._inputs()
         if self.reseat_at_input_jumps and inputs != self._seated:
             self._reseat(inputs)

@@ -126,8 +126,12 @@ def load_robot(name_or_path: str | Path) -> Robot:
     try:
         with path.open("rb") as stream:
             document = tomllib.load(stream)
+    except UnicodeDecodeError as error:
+        raise RobotFileError(f"{path}: not a UTF-8 TOML file ({error.reason} at byte {error.start})") from error
     except tomllib.TOMLDecodeError as error:
         raise RobotFileError(f"{path}: not valid TOML: {error}") from error
+    except OSError as error:
+        raise RobotFileError(f"{path}: cannot be read: {error.strerror}") from error
     return robot_from_dict(_flatten(document, path), source=str(path))
 
 

@@ -20,6 +20,7 @@ static void filter_reset(balance_t *b, const params_t *p)
     b->estimate_rad = 0.0f;
     b->bias_rad_s = 0.0f;
     b->var_rad2 = 0.0f;
+    b->settling = true;
 }
 
 /* FILTER changed, or (for the EnKF only) ENKF_N or ENKF_SEED changed. */
@@ -68,10 +69,13 @@ static bool filter_run(balance_t *b, const params_t *p, float angle, float rate,
     return true;
 }
 
-/* Latch the tilt failsafe above TILT_LIMIT, release it below TILT_RESUME. */
-static void tilt_update(balance_t *b, const params_t *p)
+/* Latch the tilt failsafe above TILT_LIMIT, release it below TILT_RESUME. While the filter
+ * settles after a reset, the accelerometer angle counts too (see balance.h, step 5). */
+static void tilt_update(balance_t *b, const params_t *p, float angle)
 {
-    const float mag = fabsf(b->estimate_rad);
+    if (b->settling && fabsf(b->estimate_rad - angle) < p->tilt_resume_deg * DEG_TO_RAD)
+        b->settling = false;
+    const float mag = b->settling ? fmaxf(fabsf(b->estimate_rad), fabsf(angle)) : fabsf(b->estimate_rad);
     if (mag > p->tilt_limit_deg * DEG_TO_RAD)
         b->tilt_off = true;
     else if (b->tilt_off && mag < p->tilt_resume_deg * DEG_TO_RAD)
@@ -105,7 +109,7 @@ static uint8_t control(balance_t *b, const params_t *p, float angle, float rate,
         pid_reset(&b->pid);
         return BALANCE_FLAG_NONFINITE | BALANCE_FLAG_FILTER_RESET | BALANCE_FLAG_MOTORS_OFF;
     }
-    tilt_update(b, p);
+    tilt_update(b, p, angle);
     if (b->tilt_off) {
         pid_reset(&b->pid);   /* no stale I or D kick when the robot is stood up again */
         return BALANCE_FLAG_FAILSAFE_TILT | BALANCE_FLAG_MOTORS_OFF;

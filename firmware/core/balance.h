@@ -14,7 +14,11 @@
  *      invalid FILTER or ENKF_N (only possible by writing params_t directly)
  *      keeps the motors off with BAD_PARAM;
  *   5. tilt failsafe: |estimate| > TILT_LIMIT switches the motors off in this
- *      same step; they stay off (PID held in reset) until |estimate| < TILT_RESUME;
+ *      same step; they stay off (PID held in reset) until |estimate| < TILT_RESUME.
+ *      After a filter reset the estimate starts at 0 and the seed filter's small
+ *      gain takes seconds to reach the real tilt, so until it first comes within
+ *      TILT_RESUME of the accelerometer angle, the larger of the two is checked
+ *      (a robot switched on lying down keeps its motors off);
  *   6. PID with target 0 rad; both wheels get its output truncated toward zero
  *      (as the seed's int return does).  pwm_left/pwm_right are kept separate
  *      for steering later.
@@ -86,6 +90,7 @@ typedef struct {
     uint8_t filter;          /* FILTER the filter was started with */
     uint8_t enkf_n;          /* ENKF_N the filter was started with */
     bool tilt_off;           /* tilt failsafe latched */
+    bool settling;           /* since the filter's reset its estimate has not yet met the accel angle */
 } balance_t;
 
 /* Start with filter and PID reset per the parameters, failsafe released. */

@@ -24,6 +24,7 @@ extern "C" {
 
 #define EEPROM_PARAMS_ADDR 0
 #define HEARTBEAT_PERIOD_MS 1000UL
+#define HIL_RESYNC_REFUSALS 3 /* HIL samples refused for their stamp in a row: take the latest as reference */
 
 static params_t params;
 static balance_t balance;
@@ -38,6 +39,7 @@ static uint8_t imu_error;          /* normal mode: last I2C error, 0 = IMU prese
 static bool hil_mode;
 static bool hil_have_prev;
 static bool hil_link_lost;
+static uint8_t hil_refused_stamps;    /* samples refused for their stamp (BAD_DT) in a row */
 static uint32_t hil_last_sample_ms;
 static uint32_t next_step_us;
 static uint32_t last_step_us;
@@ -175,7 +177,11 @@ bool app_on_hil_sample(uint64_t time_us, const imu_raw_t *raw)
     out_flags |= BALANCE_STATUS_HIL;
     out_time_us = time_us;
     if (!(out_flags & BALANCE_STATUS_BAD_DT)) {
-        hil_prev_time_us = time_us; /* a refused stamp does not become the reference */
+        hil_prev_time_us = time_us; /* a refused stamp does not become the reference... */
+        hil_refused_stamps = 0;
+    } else if (++hil_refused_stamps >= HIL_RESYNC_REFUSALS) {
+        hil_prev_time_us = time_us; /* ...unless they keep coming: the bench's clock restarted */
+        hil_refused_stamps = 0;
     }
     hil_have_prev = true;
     hil_link_lost = false;
@@ -193,6 +199,7 @@ static void hil_enter(void)
     balance_init(&balance, &params);
     hil_mode = true;
     hil_have_prev = false;
+    hil_refused_stamps = 0;
     hil_link_lost = false;
     hil_last_sample_ms = hal_time_ms();
     say(MAV_SEVERITY_INFO, PSTR("HIL mode: samples from the link"));
@@ -209,6 +216,7 @@ static void hil_leave(void)
     hil_mode = false;
     out_flags = BALANCE_STATUS_MOTORS_OFF;
     next_step_us = hal_time_us();
+    last_step_us = next_step_us; /* the first normal step's dt is not the whole HIL session */
     say(MAV_SEVERITY_INFO, PSTR("normal mode: IMU on I2C"));
 }
 
@@ -387,9 +395,9 @@ static uint8_t command_set_mode(float base_mode)
         return MAV_RESULT_DENIED;
     }
     bool want_hil = ((uint8_t)base_mode & MAV_MODE_FLAG_HIL_ENABLED) != 0;
-    if (want_hil && !hil_mode) {
-        hil_enter();
-    } else if (!want_hil && hil_mode) {
+    if (want_hil) {
+        hil_enter(); /* also when already in HIL: a new ride starts its own clock and filter */
+    } else if (hil_mode) {
         hil_leave();
     }
     return MAV_RESULT_ACCEPTED;

@@ -33,6 +33,13 @@ def test_a_device_that_does_not_exist(capsys):
     _one_error_line(capsys, ["boot", "--target", "/dev/ttyUSB_no_such"], "does not exist")
 
 
+def test_a_ride_that_cannot_start_keeps_the_earlier_recording(capsys, tmp_path):
+    earlier = tmp_path / "ride.tlog"
+    earlier.write_bytes(b"an earlier ride")
+    _one_error_line(capsys, ["ride", "--target", "/dev/ttyUSB_no_such", "--record", str(earlier)], "does not exist")
+    assert earlier.read_bytes() == b"an earlier ride", "a ride that never started wiped the recording it named"
+
+
 def test_a_busy_device(capsys, pty_pair):
     from bench.link import SerialLink
 

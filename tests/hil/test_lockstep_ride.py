@@ -169,7 +169,7 @@ def test_bench_ride_json_is_one_object_with_the_summary(sim_only, firmware, tmp_
     (["--set", "PID_P=1e9"], "refused PID_P"),
     (["--set", "PID_P=abc"], "NAME=NUMBER"),
     (["--robot", "no_such_robot"], "not found"),
-    (["--duration", "-1"], "positive"),
+    (["--duration", "-1"], "expected seconds from 0.01 s"),
 ])
 def test_bench_ride_errors_are_one_clear_line(sim_only, firmware, args, expected):
     proc = _bench("ride", "--duration", "1", "--firmware", str(firmware), *args)

@@ -117,3 +117,35 @@ def test_cli_replay_into_exits_1_on_divergence_and_0_when_identical(recorded, fi
     changed = subprocess.run([*base, "--set", "R_ANGLE=0.03"], capture_output=True, text=True, timeout=120)
     assert changed.returncode == 1, f"diverging replay exited {changed.returncode}: {changed.stderr}"
     assert "first divergence at step 0" in changed.stdout and "estimate" in changed.stdout, changed.stdout
+
+
+def _with_nan_estimates(bench_tlog: Path, out: Path, steps: set[int]) -> None:
+    """The recording with BALANCE_STATE.estimate replaced by NaN at the given steps (CRCs redone):
+    what a recording of a firmware whose filter blew up would hold."""
+    d = protocol.dialect()
+    mav = d.MAVLink(None, srcSystem=1, srcComponent=1)
+    states = 0
+    with TlogWriter(out) as log:
+        for record in TlogReader(bench_tlog):
+            msg = record.msg
+            if msg.get_type() == "BALANCE_STATE" and msg.get_srcSystem() == 1:
+                if states in steps:
+                    msg.estimate = float("nan")
+                    mav.seq = msg.get_seq()
+                    log.write(record.time_us, msg.pack(mav))
+                    states += 1
+                    continue
+                states += 1
+            log.write(record.time_us, record.frame)
+
+
+def test_nan_on_one_side_is_a_divergence(recorded, firmware, tmp_path):
+    """abs(nan - x) > tolerance is False: a NaN must not pass as 'identical'."""
+    poisoned = tmp_path / "nan.tlog"
+    _with_nan_estimates(recorded, poisoned, {5, 6, 7})
+    report = _replay(poisoned, firmware, tolerance=1.0)
+    assert not report.passed, "NaN estimates in the recording replayed as within tolerance"
+    assert report.first_divergence["step"] == 5 and report.first_divergence["fields"]["estimate"]["recorded"] == "nan", (
+        f"first divergence: {report.first_divergence}")
+    assert report.fields["estimate"]["nonfinite"] == 3, f"estimate: {report.fields['estimate']}"
+    assert report.fields["estimate"]["max_abs"] < 1.0, "finite steps should still be compared as numbers"

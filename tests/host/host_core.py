@@ -87,7 +87,7 @@ class FilterUnion(C.Union):
 class Balance(C.Structure):
     _fields_ = [("f", FilterUnion), ("pid", PidState), ("estimate_rad", C.c_float),
                 ("bias_rad_s", C.c_float), ("var_rad2", C.c_float), ("seed", C.c_float),
-                ("filter", C.c_uint8), ("enkf_n", C.c_uint8), ("tilt_off", C.c_bool)]
+                ("filter", C.c_uint8), ("enkf_n", C.c_uint8), ("tilt_off", C.c_bool), ("settling", C.c_bool)]
 
 
 ABI = [ImuRaw, ImuSi, KalmanParams, KalmanState, Enkf, PidParams, PidState, Params,

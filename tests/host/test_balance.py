@@ -104,6 +104,30 @@ def test_tilt_failsafe_same_step_and_latched(core, defaults):
     assert not out.flags & TILT and out.pwm_left != 0, "below TILT_RESUME the motors come back"
 
 
+@pytest.mark.parametrize("filt", [1, 2, 3])
+@pytest.mark.parametrize("tilt_deg", [60, 90, -80])
+def test_switched_on_lying_down_the_motors_never_move(core, defaults, filt, tilt_deg):
+    """The filters start at 0 and take seconds to reach the real tilt; before this check the
+    estimate crossed the PID's band on its way and drove the wheels at 255 for ~0.3 s."""
+    bot = Bot(core, defaults, FILTER=filt)
+    driven = [k for k in range(300) if bot.step(raw_for(math.radians(tilt_deg))).pwm_left != 0]
+    assert not driven, f"FILTER {filt}, lying at {tilt_deg} deg: motors driven at steps {driven[:5]}..."
+
+
+@pytest.mark.parametrize("filt", [1, 2, 3])
+def test_after_settling_the_estimate_alone_decides(core, defaults, filt):
+    """Upright, the filter meets the accelerometer at once; later a jolt that makes the
+    accelerometer alone read 60 deg for one step must not cut the motors."""
+    bot = Bot(core, defaults, FILTER=filt)
+    first = bot.step(raw_for(math.radians(2)))
+    assert not first.flags & (TILT | OFF) and not bot.b.settling, (
+        f"FILTER {filt}: an upright start did not settle at once (flags {first.flags:#x})")
+    for _ in range(50):
+        bot.step(raw_for(math.radians(2)))
+    jolt = bot.step(raw_for(math.radians(60)))
+    assert not jolt.flags & (TILT | OFF), f"FILTER {filt}: a one-step accelerometer jolt tripped ({jolt.flags:#x})"
+
+
 def test_pid_restarts_clean_after_failsafe(core, defaults):
     bot = Bot(core, defaults, FILTER=0)
     bot.step(raw_for(math.radians(60)))

@@ -63,3 +63,15 @@ def test_non_finite_initial_state_raises():
 def test_bad_fault_raises(p):
     with pytest.raises(ValueError, match="kind"):
         p.add_sensor_fault("gyro", "melted", 0.0, 1.0)
+
+
+def test_ctrl_c_inside_exudyn_reaches_the_caller_as_keyboard_interrupt():
+    """exudyn reports a signal during SolveSteps as a SystemError caused by the KeyboardInterrupt."""
+    from plant.model import _interruptible  # noqa: PLC0415
+
+    with pytest.raises(KeyboardInterrupt):
+        with _interruptible():
+            raise SystemError("SolveSteps returned a result with an exception set") from KeyboardInterrupt()
+    with pytest.raises(SystemError, match="other"):
+        with _interruptible():
+            raise SystemError("other")

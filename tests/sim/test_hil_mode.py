@@ -315,3 +315,27 @@ def test_garbage_on_the_link_is_never_a_step(mav: Mav):
     assert not stray, f"the firmware answered garbage or a corrupted sample: {stray}"
     reply, _ = step(mav, 3 * STEP_US)
     assert reply.step == first.step + 1, f"steps ran on garbage: {first.step} -> {reply.step}"
+
+
+def test_a_second_ride_without_a_reboot_starts_its_own_clock(mav: Mav):
+    """A real Nano without DTR reset keeps running between rides: the next ride enters HIL
+    again and starts at time_usec 0. Its samples must be stepped, not refused as going back
+    in time against the last ride's stamp."""
+    d = mav.dialect
+    mav.set_hil(True)
+    for n in range(1, 30):
+        step(mav, n * STEP_US)
+    mav.set_hil(True)
+    for n in range(3):
+        reply, _ = step(mav, n * STEP_US)
+        assert not reply.flags & d.BALANCE_STATUS_BAD_DT, f"sample {n} of the second ride refused: {reply.flags:#x}"
+
+
+def test_a_bench_clock_that_jumps_is_taken_up_after_three_refusals(mav: Mav):
+    d = mav.dialect
+    mav.set_hil(True)
+    for n in range(1, 10):
+        step(mav, 5_000_000 + n * STEP_US)
+    refused = [bool(step(mav, n * STEP_US)[0].flags & d.BALANCE_STATUS_BAD_DT) for n in range(1, 6)]
+    assert refused == [True, True, True, False, False], (
+        f"after the clock went back 5 s, BAD_DT per sample: {refused} (three refusals, then the new time base)")

@@ -5,7 +5,7 @@ import struct
 import time
 
 import protocol
-from bench.tlog import FLUSH_PERIOD_S, TlogReader, TlogWriter
+from bench.tlog import FLUSH_PERIOD_S, STAMP, TlogReader, TlogWriter
 
 
 def _frames(n: int) -> list[bytes]:
@@ -85,3 +85,16 @@ def test_writer_flushes_without_being_closed(tmp_path):
         assert path.stat().st_size == 8 + len(frame), "record not on disk after 3 flush periods"
     finally:
         log.close()
+
+
+def test_a_lazy_writer_leaves_an_older_file_until_its_first_record(tmp_path):
+    """A ride that fails before any frame (wrong port, silent firmware) must not wipe the
+    recording an earlier ride left under the same name."""
+    path = tmp_path / "ride.tlog"
+    path.write_bytes(b"earlier ride")
+    writer = TlogWriter(path, lazy=True)
+    writer.close()
+    assert path.read_bytes() == b"earlier ride", "closing a writer that wrote nothing changed the file"
+    with TlogWriter(path, lazy=True) as writer:
+        writer.write(7, b"\xfd")
+    assert path.read_bytes() == STAMP.pack(7) + b"\xfd", "the first record did not replace the old file"

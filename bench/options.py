@@ -1,0 +1,48 @@
+"""Argument types shared by the `bench` subcommands: a bad value is one `bench: ...` line."""
+from __future__ import annotations
+
+import argparse
+
+from bench.link import baud_problem
+from bench.scenario import DURATIONS, duration_ok
+
+
+def number(text: str, kind=float):
+    """text as a kind (float or int), None when it is none."""
+    try:
+        return kind(text)
+    except ValueError:
+        return None
+
+
+def baud(text: str) -> int:
+    """--baud: a rate the firmware's UART makes at 16 MHz."""
+    rate = number(text, int)
+    problem = "not a whole number" if rate is None else baud_problem(rate)
+    if problem:
+        raise argparse.ArgumentTypeError(f"{text!r}: {problem}")
+    return rate
+
+
+def seed(text: str) -> int:
+    """--seed: a whole number >= 0."""
+    value = number(text, int)
+    if value is None or value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 0")
+    return value
+
+
+def duration(text: str) -> float:
+    """--duration: seconds within DURATIONS."""
+    seconds = number(text)
+    if seconds is None or not duration_ok(seconds):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected seconds {DURATIONS}")
+    return seconds
+
+
+def port(text: str) -> int:
+    """--web-port, --grpc-port: a TCP port."""
+    value = number(text, int)
+    if value is None or not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a TCP port from 1 to 65535")
+    return value
