@@ -70,11 +70,19 @@ class LinkFaults:
         converted = {}
         for key, value in values.items():
             kind = {"str": str, "int": int}.get(known[key], float)
-            try:
-                converted[key] = kind(value)
-            except (TypeError, ValueError) as exc:
-                raise LinkFaultError(f"{where}: {key}={value!r} is not a {kind.__name__}") from exc
+            converted[key] = _converted(where, key, value, kind)
         return cls(**converted)
+
+
+def _converted(where: str, key: str, value, kind: type):
+    """value as kind; LinkFaultError for a bool (TOML true would be a rate of 1: every byte),
+    a fractional int (a seed of 1.9) or text that is not a number."""
+    if isinstance(value, bool) or (kind is int and isinstance(value, float) and not value.is_integer()):
+        raise LinkFaultError(f"{where}: {key}={value!r} is not a {kind.__name__}")
+    try:
+        return kind(value)
+    except (TypeError, ValueError) as exc:
+        raise LinkFaultError(f"{where}: {key}={value!r} is not a {kind.__name__}") from exc
 
 
 class FaultyLink(Link):

@@ -87,7 +87,8 @@ def test_a_stall_holds_everything_for_its_time():
     ({"lost": float("nan")}, "probability"), ({"flipped": 1.5}, "probability"),
     ({"lost": 0.6, "doubled": 0.6}, "exceed 1"), ({"delay_s": -1}, "non-negative"),
     ({"direction": "sideways"}, "direction"), ({"bitrot": 0.1}, "unknown key 'bitrot'"),
-    ({"seed": "x"}, "not a int"),
+    ({"seed": "x"}, "not a int"), ({"lost": True}, "lost=True is not a float"),
+    ({"seed": 1.9}, "seed=1.9 is not a int"),
 ])
 def test_bad_fault_settings_are_refused_with_the_reason(values, message):
     with pytest.raises(LinkFaultError, match=message):
