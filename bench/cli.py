@@ -34,7 +34,8 @@ from bench.errors import BenchError
 from bench.runner import WARMUP_S
 from bench.link import DEFAULT_BAUD, open_link
 from bench.mav import Mav
-from bench.options import baud as _baud, duration as _duration, number as _number, port as _port, seed as _seed
+from bench.options import (baud as _baud, duration as _duration, number as _number, port as _port, seed as _seed,
+                           spin_us as _spin_us)
 from bench.scenario import PARAM_VALUES, param_ok
 
 EXIT_ERROR = 2
@@ -170,7 +171,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
                     overrides=dict(args.set or []), seed=args.seed, record=record, link_faults=_link_faults(args),
-                    spin_s=max(0.0, args.spin_us) * 1e-6,
+                    spin_s=args.spin_us * 1e-6,
                     taps=(view.tap,) if view is not None else ())
     progress = _progress_bar if sys.stderr.isatty() and not args.json else None
     with view or contextlib.nullcontext():
@@ -322,7 +323,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
                            "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
     ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
-    ride.add_argument("--spin-us", type=float, default=500.0,
+    ride.add_argument("--spin-us", type=_spin_us, default=500.0,
                       help="poll the link this many microseconds before sleeping on it, and in simavr the harness "
                            "its pty as long for the next sample (default 500; 0 when the cores are shared with "
                            "other jobs)")

@@ -46,3 +46,14 @@ def port(text: str) -> int:
     if value is None or not 1 <= value <= 65535:
         raise argparse.ArgumentTypeError(f"{text!r}: expected a TCP port from 1 to 65535")
     return value
+
+
+MAX_SPIN_US = 100_000   # the harness's own limit for --spin-us
+
+
+def spin_us(text: str) -> float:
+    """--spin-us: microseconds from 0 to MAX_SPIN_US."""
+    value = number(text)
+    if value is None or not 0 <= value <= MAX_SPIN_US:   # NaN fails both comparisons
+        raise argparse.ArgumentTypeError(f"{text!r}: expected microseconds from 0 to {MAX_SPIN_US}")
+    return value

@@ -80,6 +80,11 @@ def test_a_bad_seed(capsys, tmp_path, seed):
     _refused(capsys, _ride(tmp_path, "--seed", seed), "--seed")
 
 
+@pytest.mark.parametrize("spin", ["-1", "nan", "inf", "100001"])
+def test_a_bad_spin_time(capsys, tmp_path, spin):
+    _refused(capsys, _ride(tmp_path, "--spin-us", spin), "--spin-us")
+
+
 @pytest.mark.parametrize("where", ["directory", "under_a_file"])
 def test_a_record_path_that_cannot_be_a_file(capsys, tmp_path, where):
     (tmp_path / "file").write_text("")
