@@ -41,11 +41,11 @@ static const params_entry_t params_table[PARAM_COUNT] FLASH_TABLE = {
 #define TEXT_LEN 40
 static const char params_texts[PARAMS_STATUS_COUNT][TEXT_LEN] FLASH_TABLE = {
     "param ok",
-    "param refused: unknown name",
-    "param refused: NaN or infinite",
-    "param refused: out of range",
-    "param refused: not an integer",
-    "param refused: TILT_RESUME>=TILT_LIMIT",
+    "refused: unknown name",
+    "refused: NaN or infinite",
+    "refused: out of range",
+    "refused: not an integer",
+    "refused: TILT_RESUME>=TILT_LIMIT",
     "param image buffer too small",
     "EEPROM blank: defaults loaded",
     "EEPROM bad magic: defaults loaded",

@@ -115,6 +115,11 @@ def test_status_texts_are_distinct_and_fit_statustext(core):
         texts.append(buf.value.decode())
     assert len(set(texts)) == 12 and all(texts), f"status texts not distinct: {texts}"
     assert all(len(t) <= 49 for t in texts), "STATUSTEXT holds 50 chars"
+    # a refusal goes out as "NAME: text": it must fit after the longest name
+    longest = max(len(name) for name in table(core))
+    for st in range(1, 6):
+        sent = " " * longest + ": " + texts[st]
+        assert len(sent) <= 50, f"{sent.strip()!r} after a {longest}-character name is {len(sent)} > 50 characters"
     short = C.create_string_buffer(8)
     core.params_status_text(RANGE, short, 8)
     assert short.value == texts[RANGE][:7].encode(), "truncation must keep a NUL within len"
