@@ -83,16 +83,20 @@ class SimHarness:
 
     def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
                  step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
+                 imu: tuple[int, int, int, int, int, int] | None = None,
                  extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
-        poll for the next sample this long before blocking (faster replies, a busy core)."""
+        poll for the next sample this long before blocking (faster replies, a busy core).
+        imu: raw counts (ax, ay, az, gx, gy, gz) that an emulated ITG3200 + ADXL345 on the
+        AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent)."""
         self.elf = Path(elf)
         self.exact_stack = exact_stack
         self.spin_s = spin_s
         self.eeprom = Path(eeprom) if eeprom else None
         self.free_run = free_run
         self.step_log = step_log
+        self.imu = None if imu is None else tuple(int(v) for v in imu)
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
         self.pty_path: Path | None = None
@@ -120,6 +124,8 @@ class SimHarness:
             cmd.append("--exact-stack")
         if self.spin_s > 0:
             cmd += ["--spin-us", str(min(100_000, round(self.spin_s * 1e6)))]
+        if self.imu is not None:
+            cmd += ["--imu", ",".join(str(v) for v in self.imu)]
         return cmd + list(self.extra_args)
 
     def start(self) -> "SimHarness":

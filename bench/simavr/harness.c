@@ -5,6 +5,7 @@
  * sleeps waiting for the host (see pace_idle). See README.md for the design.
  */
 #define _GNU_SOURCE
+#include <ctype.h>
 #include <elf.h>
 #include <errno.h>
 #include <fcntl.h>
@@ -29,6 +30,7 @@
 
 #include "atomicfile.h"
 #include "avrstats.h"
+#include "imu_i2c.h"
 #include "ptylink.h"
 
 #define PROG "balancebot-simavr"
@@ -87,6 +89,8 @@ typedef struct options {
 	const char *profile_file;  /* --profile: cycles per flash address at exit */
 	int exact_stack;           /* --exact-stack: one instruction per avr_run(), SP after each */
 	uint64_t spin_ns;          /* --spin-us: lockstep, poll this long for input before blocking */
+	int imu;                   /* --imu given: the combo IMU answers on the TWI bus */
+	imu_sample_t imu_sample;   /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
 } options_t;
 
 typedef struct harness {
@@ -97,6 +101,7 @@ typedef struct harness {
 	int uart_accepting;        /* between XON and XOFF: input may be raised */
 	ptylink_t link;
 	avrstats_t stats;
+	imu_i2c_t imu;             /* --imu: ITG3200 + ADXL345 on TWI 0 */
 	int signal_fd;
 	int exit_signal;           /* SIGTERM/SIGINT/SIGHUP received */
 	int dump_requested;        /* SIGUSR1 received */
@@ -199,6 +204,8 @@ static const char usage_text[] =
 	"  --profile FILE     write \"byte_address cycles\" per executed instruction at exit\n"
 	"  --exact-stack      sample SP after every instruction (min_sp, stack_bytes_max); slower\n"
 	"  --spin-us N        lockstep: poll the pty up to N us for the next sample before blocking\n"
+	"  --imu AX,AY,AZ,GX,GY,GZ  put an ITG3200 (0x68) and an ADXL345 (0x53) on the TWI bus,\n"
+	"                     reading these raw counts (-32768..32767) forever\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -236,6 +243,28 @@ static int parse_spin_us(const char *text, uint64_t *spin_ns)
 	return 0;
 }
 
+/* Parses --imu: six comma-separated int16 counts, accel x,y,z then gyro x,y,z, into
+ * opt->imu_sample, and turns the model on; returns 0, or -1 if text is not that. */
+static int parse_imu(const char *text, options_t *opt)
+{
+	imu_sample_t *s = &opt->imu_sample;
+	int16_t *fields[] = { &s->ax, &s->ay, &s->az, &s->gx, &s->gy, &s->gz };
+	const size_t count = sizeof(fields) / sizeof(fields[0]);
+	const char *p = text;
+	for (size_t i = 0; i < count; i++) {
+		char *end;
+		errno = 0;
+		long v = strtol(p, &end, 10);
+		if (errno || end == p || isspace((unsigned char)*p) || v < INT16_MIN || v > INT16_MAX ||
+				*end != (i + 1 < count ? ',' : '\0'))
+			return -1;
+		*fields[i] = (int16_t)v;
+		p = end + 1;
+	}
+	opt->imu = 1;
+	return 0;
+}
+
 /* Applies one long option; returns 0, or -1 after reporting a bad value. */
 static int apply_option(options_t *opt, const char *name, const char *value)
 {
@@ -257,6 +286,10 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 	} else if (!strcmp(name, "spin-us") && parse_spin_us(value, &opt->spin_ns) < 0) {
 		report("--spin-us wants microseconds from 0 to 100000 such as 500, not '%s'", value);
 		return -1;
+	} else if (!strcmp(name, "imu") && parse_imu(value, opt) < 0) {
+		report("--imu wants six raw counts AX,AY,AZ,GX,GY,GZ from -32768 to 32767 "
+				"such as 0,0,256,0,0,0, not '%s'", value);
+		return -1;
 	}
 	return 0;
 }
@@ -271,6 +304,7 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
 		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
 		{ "exact-stack", no_argument, 0, 0 }, { "spin-us", required_argument, 0, 0 },
+		{ "imu", required_argument, 0, 0 },
 		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
@@ -861,6 +895,10 @@ static int setup(harness_t *h)
 		return EXIT_USAGE;
 	if (h->opt.eeprom_file && eeprom_load(h) < 0)
 		return EXIT_USAGE;
+	if (h->opt.imu && imu_i2c_attach(&h->imu, h->avr, &h->opt.imu_sample) < 0) {
+		report("the %s core has no TWI for --imu", h->opt.mcu);
+		return EXIT_USAGE;
+	}
 	g_harness = h;
 	h->avr->sleep = on_avr_sleep;
 	avr_register_io_write(h->avr, STEP_REGISTER_DATA_ADDR, on_step_register_write, h);

@@ -153,6 +153,14 @@ void hal_idle(void)
     sei();
 }
 
+/* The host clock moves only at interrupts: the wait ends at the next byte or tick, as
+ * hal_idle's (the AVR's awake last stretch has no host counterpart). */
+void hal_idle_until_us(uint32_t wake_us)
+{
+    (void)wake_us;
+    hal_idle();
+}
+
 uint16_t hal_stack_free(void)
 {
     return HOST_STACK_FREE;

@@ -25,6 +25,7 @@ extern "C" {
 #define EEPROM_PARAMS_ADDR 0
 #define HEARTBEAT_PERIOD_MS 1000UL
 #define HIL_RESYNC_REFUSALS 3 /* HIL samples refused for their stamp in a row: take the latest as reference */
+#define STEP_QUIET_MAX_US 2000UL /* normal mode: no periodic telemetry this close before a step */
 
 static params_t params;
 static balance_t balance;
@@ -286,6 +287,15 @@ static bool due_ms(uint32_t now_ms, uint32_t *next_ms, float rate_hz)
     return true;
 }
 
+/* Normal mode: the next step is close, so periodic telemetry waits until after it (a
+ * HEARTBEAT with its stack scan took up to 600 us and made the step that late). */
+static bool step_due_soon(uint32_t now_us)
+{
+    uint32_t period_us = (uint32_t)(params.loop_ms * 1000.0f);
+    uint32_t quiet_us = period_us / 4 < STEP_QUIET_MAX_US ? period_us / 4 : STEP_QUIET_MAX_US;
+    return !hil_mode && (int32_t)(next_step_us - now_us) < (int32_t)quiet_us;
+}
+
 static void normal_schedule(uint32_t now_us, uint32_t now_ms)
 {
     uint32_t period_us = (uint32_t)(params.loop_ms * 1000.0f);
@@ -295,6 +305,9 @@ static void normal_schedule(uint32_t now_us, uint32_t now_ms)
             next_step_us = now_us + period_us; /* fell behind: resynchronise, do not burst */
         }
         normal_step(now_us);
+    }
+    if (step_due_soon(hal_time_us())) {
+        return;
     }
     if (imu_error == 0 && due_ms(now_ms, &next_state_ms, params.telem_hz)) {
         send_state();
@@ -452,10 +465,14 @@ void app_loop(void)
         normal_schedule(hal_time_us(), now_ms);
     }
     bool own_clock = !hil_mode || hil_link_lost; /* HIL: the samples' clock, until the link is lost */
-    if (own_clock && (int32_t)(now_ms - next_heartbeat_ms) >= 0) {
+    if (own_clock && (int32_t)(now_ms - next_heartbeat_ms) >= 0 && !step_due_soon(hal_time_us())) {
         next_heartbeat_ms += HEARTBEAT_PERIOD_MS;
         send_heartbeat();
         stack_free = hal_stack_free(); /* a scan of the free RAM: once a second, outside any step */
     }
-    hal_idle();
+    if (hil_mode) {
+        hal_idle();
+    } else {
+        hal_idle_until_us(next_step_us); /* the step starts on time, not on the next tick */
+    }
 }

@@ -69,6 +69,8 @@ static inline __attribute__((always_inline)) bool hal_step_window_open(void)
 }
 /* Sleep until the next interrupt, unless a received frame is already waiting. */
 void hal_idle(void);
+/* Wait until wake_us (hal_time_us) or until a frame waits: asleep while a tick comes first. */
+void hal_idle_until_us(uint32_t wake_us);
 /* Call with interrupts disabled: enable them, sleep until an interrupt has run, disable them
  * again (`sei` then `sleep`: no interrupt can slip in between the caller's check and the sleep). */
 static inline __attribute__((always_inline)) void hal_sleep_cli(void)

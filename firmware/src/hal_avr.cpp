@@ -275,6 +275,25 @@ void hal_idle(void)
     sei();
 }
 
+/* Longest sleep of hal_idle: one millis tick (Timer0 overflow, 1024 us), with 64 us for the
+ * main loop's own work after it wakes. */
+#define IDLE_SLEEP_MAX_US (1024L + 64L)
+
+/* As hal_idle while wake_us is more than a tick away; within the last tick, waits awake by
+ * reading micros(), so a normal-mode step starts within a few us of its time, not on the
+ * first tick after it (which made steps 9.216 or 10.24 ms apart, outside the 5 % that keeps
+ * dt nominal). A frame arriving ends the wait at once. At most one tick per step is spent
+ * awake; Timer0's compare registers are Arduino's PWM, so no alarm interrupt is used. */
+void hal_idle_until_us(uint32_t wake_us)
+{
+    if ((int32_t)(wake_us - micros()) > IDLE_SLEEP_MAX_US) {
+        hal_idle();
+        return;
+    }
+    while (!link_rx_waiting() && (int32_t)(wake_us - micros()) > 0) {
+    }
+}
+
 extern uint8_t _end;     /* end of .bss: the stack can grow down to here */
 extern uint8_t __stack;  /* RAMEND */
 

@@ -90,7 +90,11 @@ def test_non_avr_firmware_is_refused(simavr_build, tmp_path, content, message):
     assert result.returncode == EXIT_USAGE and message in result.stderr, result.stderr
 
 
-@pytest.mark.parametrize("option, value", [("--freq", "16MHz"), ("--spin-us", "-5"), ("--spin-us", "100001")])
+@pytest.mark.parametrize("option, value", [
+    ("--freq", "16MHz"), ("--spin-us", "-5"), ("--spin-us", "100001"),
+    ("--imu", "0,0,256,0,0"), ("--imu", "0,0,256,0,0,0,0"), ("--imu", "0,0,32768,0,0,0"),
+    ("--imu", "0,0,256,0,0,x"), ("--imu", "0,,256,0,0,0"), ("--imu", "0, 0,256,0,0,0"),
+])
 def test_bad_option_value_is_refused(simavr_build, option, value):
     result = subprocess.run([str(simavr_build), "--firmware", str(FIRMWARE), option, value],
                             capture_output=True, text=True, timeout=5)
@@ -153,5 +157,5 @@ def test_help_lists_the_options(simavr_build):
     result = subprocess.run([str(HARNESS), "--help"], capture_output=True, text=True, timeout=5)
     assert result.returncode == 0
     for option in ("--firmware", "--mcu", "--freq", "--pty-file", "--stats", "--step-log",
-                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack", "--spin-us"):
+                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack", "--spin-us", "--imu"):
         assert option in result.stdout, f"--help does not mention {option}"

@@ -1,0 +1,155 @@
+/* imu_i2c.c: ITG3200 and ADXL345 as TWI slaves of the simulated AVR (see imu_i2c.h).
+ *
+ * simavr 1.6's TWI master tells the bus what it does by raising TWI_IRQ_OUTPUT with an
+ * avr_twi_msg_t: START (addr = SLA+R/W, the 8-bit address byte) after the address byte,
+ * WRITE with each data byte sent, READ each time it wants a byte, STOP. A slave answers
+ * synchronously on TWI_IRQ_INPUT: ACK (data bit 0 = 1) for its address and each byte
+ * written to it, READ with the byte for each byte read. No answer is a NACK, so any other
+ * address stays unanswered, as on the real bus.
+ *
+ * Both chips keep a register pointer: the first byte of a write transaction sets it, and
+ * every further byte written or read moves it on by one (multi-byte reads and writes). A
+ * repeated START keeps it, so "write register, repeated START, read n" reads from there.
+ */
+#include <string.h>
+
+#include <avr_twi.h>
+#include <sim_io.h>
+
+#include "imu_i2c.h"
+
+/* ITG3200 registers (datasheet PS-ITG-3200A, section 8). */
+#define ITG_WHO_AM_I      0x00
+#define ITG_INT_STATUS    0x1A
+#define ITG_GYRO_XOUT_H   0x1D
+#define ITG_GYRO_ZOUT_L   0x22
+/* ADXL345 registers (datasheet rev E, register map). */
+#define ADXL_DEVID        0x00
+#define ADXL_DEVID_VALUE  0xE5
+#define ADXL_BW_RATE      0x2C
+#define ADXL_BW_RATE_RESET 0x0A
+#define ADXL_DATAX0       0x32
+#define ADXL_DATAZ1       0x37
+
+/* Bits first..last of a read-only mask. */
+static uint64_t register_span(unsigned first, unsigned last)
+{
+	return ((~0ull) >> (63u - last)) & ~((1ull << first) - 1u);
+}
+
+static void chip_reset(imu_chip_t *chip, uint8_t addr, uint64_t read_only)
+{
+	memset(chip, 0, sizeof(*chip));
+	chip->addr = addr;
+	chip->read_only = read_only;
+}
+
+static void put_big_endian(uint8_t *at, int16_t value)
+{
+	at[0] = (uint8_t)((uint16_t)value >> 8);
+	at[1] = (uint8_t)value;
+}
+
+static void put_little_endian(uint8_t *at, int16_t value)
+{
+	at[0] = (uint8_t)value;
+	at[1] = (uint8_t)((uint16_t)value >> 8);
+}
+
+void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample)
+{
+	uint8_t *g = &imu->gyro.regs[ITG_GYRO_XOUT_H];
+	put_big_endian(g, sample->gx);
+	put_big_endian(g + 2, sample->gy);
+	put_big_endian(g + 4, sample->gz);
+	uint8_t *a = &imu->accel.regs[ADXL_DATAX0];
+	put_little_endian(a, sample->ax);
+	put_little_endian(a + 2, sample->ay);
+	put_little_endian(a + 4, sample->az);
+}
+
+/* The chip at the 7-bit address, or NULL. */
+static imu_chip_t *chip_at(imu_i2c_t *imu, uint8_t addr)
+{
+	if (addr == imu->gyro.addr)
+		return &imu->gyro;
+	if (addr == imu->accel.addr)
+		return &imu->accel;
+	return NULL;
+}
+
+static void answer(imu_i2c_t *imu, uint8_t msg, uint8_t addr, uint8_t data)
+{
+	avr_raise_irq(imu->to_avr, avr_twi_irq_msg(msg, addr, data));
+}
+
+/* A START with its address byte: select and ACK one of our chips, or stay silent (NACK). */
+static void on_start(imu_i2c_t *imu, uint8_t address_byte)
+{
+	imu->selected = chip_at(imu, address_byte >> 1);
+	if (!imu->selected)
+		return;
+	imu->reading = address_byte & 1;
+	imu->pointer_next = !imu->reading;
+	answer(imu, TWI_COND_ACK, address_byte, 1);
+}
+
+/* A byte the master wrote to the selected chip: the register pointer, then register data. */
+static void on_write(imu_i2c_t *imu, uint8_t address_byte, uint8_t data)
+{
+	imu_chip_t *chip = imu->selected;
+	answer(imu, TWI_COND_ACK, address_byte, 1);
+	if (imu->pointer_next) {
+		imu->pointer_next = 0;
+		chip->pointer = data % IMU_I2C_REGISTERS;
+		return;
+	}
+	if (!(chip->read_only >> chip->pointer & 1u))
+		chip->regs[chip->pointer] = data;
+	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
+}
+
+/* The master wants a byte from the selected chip: the register at the pointer. */
+static void on_read(imu_i2c_t *imu, uint8_t address_byte)
+{
+	imu_chip_t *chip = imu->selected;
+	answer(imu, TWI_COND_READ, address_byte, chip->regs[chip->pointer]);
+	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
+}
+
+/* TWI_IRQ_OUTPUT of the AVR's TWI: one bus event from the master. */
+static void on_bus_event(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq;
+	imu_i2c_t *imu = param;
+	avr_twi_msg_irq_t event = { .u.v = value };
+	uint8_t msg = event.u.twi.msg, addr = event.u.twi.addr;
+	if (msg & TWI_COND_STOP)
+		imu->selected = NULL;
+	if (msg & TWI_COND_START)
+		on_start(imu, addr);
+	if (!imu->selected || (addr >> 1) != imu->selected->addr)
+		return;
+	if ((msg & TWI_COND_WRITE) && !imu->reading)
+		on_write(imu, addr, event.u.twi.data);
+	if ((msg & TWI_COND_READ) && imu->reading)
+		on_read(imu, addr);
+}
+
+int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample)
+{
+	memset(imu, 0, sizeof(*imu));
+	chip_reset(&imu->gyro, IMU_I2C_ITG3200_ADDR, register_span(ITG_INT_STATUS, ITG_GYRO_ZOUT_L));
+	imu->gyro.regs[ITG_WHO_AM_I] = IMU_I2C_ITG3200_ADDR & 0x7E;	/* ID bits 6..1 */
+	chip_reset(&imu->accel, IMU_I2C_ADXL345_ADDR,
+			register_span(ADXL_DEVID, ADXL_DEVID) | register_span(ADXL_DATAX0, ADXL_DATAZ1));
+	imu->accel.regs[ADXL_DEVID] = ADXL_DEVID_VALUE;
+	imu->accel.regs[ADXL_BW_RATE] = ADXL_BW_RATE_RESET;
+	imu_i2c_set_sample(imu, sample);
+	avr_irq_t *from_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT);
+	imu->to_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
+	if (!from_avr || !imu->to_avr)
+		return -1;
+	avr_irq_register_notify(from_avr, on_bus_event, imu);
+	return 0;
+}

@@ -1,0 +1,95 @@
+"""The real firmware in simavr in normal mode: the IMU on I2C, the firmware's own 10 ms clock.
+
+The harness's --imu puts an ITG3200 and an ADXL345 on the AVR's TWI bus that answer the
+firmware's driver with constant raw counts, so the path the robot runs (I2C reads, the
+step schedule, telemetry between steps) is tested with the binary that ships.
+"""
+from __future__ import annotations
+
+from collections import Counter
+
+import pytest
+
+from bench.link import SimLink
+from bench.mav import Mav
+from bench.sim import SimHarness
+
+STEP_US = 10_000
+AT_REST = (0, 0, 256, 0, 0, 0)         # ax, ay, az (ADXL345, 256 counts/g), gx, gy, gz
+ENKF16_BUDGET = 64_000                 # tests/sim/test_budgets.py: 40 % of the period
+SECONDS = 2.5                          # covers two HEARTBEATs with their stack scan
+
+
+@pytest.fixture
+def sim_firmware(bench_target, firmware):
+    if not bench_target.is_sim:
+        pytest.skip("needs the simavr target")
+    return firmware
+
+
+def boot_with_imu(elf, imu) -> tuple[SimLink, Mav, list]:
+    """A free-running harness with the emulated IMU, after the firmware's first HEARTBEAT."""
+    link = SimLink(SimHarness(elf, imu=imu, free_run=True, step_log=True).start())
+    mav = Mav(link)
+    before: list = []
+    mav.wait_heartbeat(keep_others=before)
+    return link, mav, before
+
+
+def collect(mav: Mav, sim_seconds: float) -> list:
+    """Every message until the firmware's RAW_IMU stamps span sim_seconds."""
+    messages, first_us = [], None
+    while True:
+        msg = mav.recv(2.0)
+        assert msg is not None, f"the firmware went quiet in normal mode ({mav.heard()})"
+        messages.append(msg)
+        if msg.get_type() == "RAW_IMU":
+            first_us = msg.time_usec if first_us is None else first_us
+            if msg.time_usec - first_us >= sim_seconds * 1e6:
+                return messages
+
+
+def texts(messages) -> list[str]:
+    return [m.text for m in messages if m.get_type() == "STATUSTEXT"]
+
+
+def test_firmware_reads_the_emulated_imu_over_i2c(sim_firmware):
+    sample = (-40, 12, 250, -300, 77, 5)
+    link, mav, before = boot_with_imu(sim_firmware, sample)
+    with link:
+        messages = collect(mav, 1.1)     # past the second HEARTBEAT
+    said = texts(before + messages)
+    assert not any("IMU absent" in t for t in said), f"the driver did not find the emulated IMU: {said}"
+    raw = [m for m in messages if m.get_type() == "RAW_IMU"]
+    read = {(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro) for m in raw}
+    assert read == {sample}, f"RAW_IMU {read} is not the emulated sample {sample} (byte order or register map)"
+    hb = next(m for m in messages if m.get_type() == "HEARTBEAT")
+    assert hb.system_status == mav.dialect.MAV_STATE_ACTIVE, f"HEARTBEAT status {hb.system_status} with an IMU"
+
+
+@pytest.mark.parametrize("name, params", [("none", {"FILTER": 0}), ("enkf16", {"FILTER": 2, "ENKF_N": 16})])
+def test_normal_mode_steps_keep_their_period(sim_firmware, name, params):
+    """Steps start on their own 10 ms schedule, not on the millis tick (1.024 ms) after it,
+    and no HEARTBEAT makes one late: every interval is within 1 % of the period, so dt
+    stays nominal (the 5 % rule) and the EnKF never recomputes its per-dt constants."""
+    link, mav, _ = boot_with_imu(sim_firmware, AT_REST)
+    with link:
+        for param, value in params.items():
+            mav.set_param(param, value)
+        collect(mav, 0.1)      # a frame handled just before a step delays it: measure after the last
+        first_step = link.harness.stats()["steps"]
+        messages = collect(mav, SECONDS)
+        link.harness.stats()   # flushes the step log
+        log = [line.split() for line in link.harness.step_log_path.read_text().splitlines()]
+    worst_busy = max(int(fields[3]) for fields in log[first_step:])
+    filters = {m.filter for m in messages if m.get_type() == "BALANCE_STATE"}
+    assert filters == {params["FILTER"]}, f"{name}: BALANCE_STATE says filter {filters}, not {params['FILTER']}"
+    stamps = [m.time_usec for m in messages if m.get_type() == "RAW_IMU"]
+    intervals = Counter(b - a for a, b in zip(stamps, stamps[1:]))
+    off = {dt: n for dt, n in intervals.items() if abs(dt - STEP_US) > STEP_US // 100}
+    assert not off, f"{name}: step intervals off the 10 ms period by more than 1 %: {off} (all: {intervals})"
+    print(f"\n{name}: {len(stamps) - 1} intervals {dict(intervals)}, worst step "
+          f"{worst_busy} busy cycles")
+    heartbeats = sum(m.get_type() == "HEARTBEAT" for m in messages)
+    assert heartbeats >= 2, f"{name}: only {heartbeats} HEARTBEATs in {SECONDS} s: the test missed them"
+    assert worst_busy <= ENKF16_BUDGET, f"{name}: a normal-mode step took {worst_busy} cycles > {ENKF16_BUDGET}"
