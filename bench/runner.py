@@ -200,6 +200,7 @@ class LockstepRunner:
         self._bad_frames_seen = 0
         self._damage_step: int | None = None   # the step of the last bad frame
         self._step_now = 0
+        self._sent_at = 0.0             # monotonic time just before the last sample was sent
         self.resends = 0                # samples sent again because no reply came
         self.failsafes: list[dict] = []  # steps whose reply said the link failsafe had tripped
         self._marked = (0, 0, None)     # resends, bad frames, fault counts already marked in the recording
@@ -228,6 +229,8 @@ class LockstepRunner:
             self._emit(truth_message(self.mav.dialect, truth, time_us))
 
         def send() -> None:
+            # stamped before the write: a bench preempted after it would time the reply as ~0
+            self._sent_at = time.monotonic()
             self.mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
                                   (sample.gyro_x, sample.gyro_y, sample.gyro_z))
 
@@ -277,16 +280,15 @@ class LockstepRunner:
     def _reply(self, kind: str, n: int, time_us: int, send: Callable[[], None], *, timed: bool):
         """The `kind` reply to step n; the sample is sent again when none comes within resend_s
         (the firmware answers a repeated sample again without stepping twice). timed: its wait
-        is a latency sample (the first reply's only: the second is waited for after the plant
-        step, so it has mostly arrived and would read about 0)."""
+        is a latency sample, from just before the sample was sent (the first reply's only: the second
+        is waited for after the plant step, so it has mostly arrived and would read about 0)."""
         started, received, resends = time.monotonic(), [], 0
         while True:
             left_s, wait_s = started + self.reply_timeout_s - time.monotonic(), self.resend_s()
-            sent_at = time.monotonic()
             reply = await_reply(self.mav, kind, n, time_us, max(0.0, min(wait_s, left_s)), self.telemetry, received)
             if reply is not None:
                 if timed and resends == 0:
-                    self._latencies_s.append(time.monotonic() - sent_at)
+                    self._latencies_s.append(time.monotonic() - self._sent_at)
                 return reply
             if left_s <= wait_s:
                 raise _no_reply(kind, n, time_us, self.reply_timeout_s, received, resends)

@@ -106,9 +106,11 @@ def test_resend_latency_is_timed_on_the_first_reply_only(sim_only, firmware, pla
         _steps(runner, 30)
     latencies_ms = sorted(1e3 * s for s in runner._latencies_s)  # noqa: SLF001 (the estimate under test)
     assert len(latencies_ms) == 30, f"{len(latencies_ms)} latencies timed in 30 steps, one per step expected"
+    # timed from just before the send: a bench preempted after its write (two CPU hogs running)
+    # once timed 0.035 ms, from after the write
     assert latencies_ms[0] > 0.05, (
-        f"a first reply came back in {latencies_ms[0]:.3f} ms: the emulated step alone takes longer, "
-        f"so a wait that was no wait was timed ({latencies_ms[:5]})")
+        f"a first reply came back {latencies_ms[0]:.3f} ms after its sample was sent: the emulated step "
+        f"alone takes longer, so a wait that was no wait was timed ({latencies_ms[:5]})")
 
 
 def test_firmware_reboot_mid_ride_is_reported(sim_only, firmware, plant_factory):
