@@ -84,12 +84,17 @@ class SimHarness:
     def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
                  step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
                  imu: tuple[int, int, int, int, int, int] | None = None,
+                 imu_reset_us: int | None = None, imu_reset_chip: str = "both",
                  extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
         imu: raw counts (ax, ay, az, gx, gy, gz) that an emulated ITG3200 + ADXL345 on the
-        AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent)."""
+        AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent).
+        imu_reset_us: at this AVR time the emulated chips ("both", "gyro" or "accel") lose
+        their configuration, as after a supply dip (--imu-reset; needs imu)."""
+        if imu_reset_chip not in ("both", "gyro", "accel"):
+            raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
         self.elf = Path(elf)
         self.exact_stack = exact_stack
         self.spin_s = spin_s
@@ -97,6 +102,8 @@ class SimHarness:
         self.free_run = free_run
         self.step_log = step_log
         self.imu = None if imu is None else tuple(int(v) for v in imu)
+        self.imu_reset = None if imu_reset_us is None else (
+            f"{int(imu_reset_us)}" + ("" if imu_reset_chip == "both" else f",{imu_reset_chip}"))
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
         self.pty_path: Path | None = None
@@ -126,6 +133,8 @@ class SimHarness:
             cmd += ["--spin-us", str(min(100_000, round(self.spin_s * 1e6)))]
         if self.imu is not None:
             cmd += ["--imu", ",".join(str(v) for v in self.imu)]
+        if self.imu_reset is not None:
+            cmd += ["--imu-reset", self.imu_reset]
         return cmd + list(self.extra_args)
 
     def start(self) -> "SimHarness":

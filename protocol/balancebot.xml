@@ -39,6 +39,9 @@
       <entry value="128" name="BALANCE_STATUS_HIL">
         <description>The step ran in HIL mode (sample from the link, not from I2C).</description>
       </entry>
+      <entry value="256" name="BALANCE_STATUS_IMU_RESET">
+        <description>Normal mode: the IMU had lost its configuration (a supply dip resets it; the accelerometer then reads 0 in standby): motors off for this step while it is configured again.</description>
+      </entry>
     </enum>
     <enum name="BALANCE_FILTER">
       <description>Which estimator produced the pitch estimate (parameter FILTER).</description>

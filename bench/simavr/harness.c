@@ -91,6 +91,8 @@ typedef struct options {
 	uint64_t spin_ns;          /* --spin-us: lockstep, poll this long for input before blocking */
 	int imu;                   /* --imu given: the combo IMU answers on the TWI bus */
 	imu_sample_t imu_sample;   /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
+	uint64_t imu_reset_us;     /* --imu-reset US[,CHIPS]: when its chips lose their setup */
+	int imu_reset_chips;       /* IMU_I2C_*; 0 when no reset is scheduled */
 } options_t;
 
 typedef struct harness {
@@ -109,7 +111,9 @@ typedef struct harness {
 	int out_of_memory;         /* a queue could not grow */
 	uint64_t resets;
 	uint64_t next_service_cycle;
-	int64_t idle_debt_ns;      /* emulated idle time not yet matched by wall-time waiting */
+	int64_t idle_debt_ns;      /* emulated time not yet matched by wall-time waiting */
+	uint64_t awake_since_ns;   /* wall time and AVR cycle at the end of the last sleep: */
+	avr_cycle_count_t awake_since_cycle;	/* the awake stretch since runs free, then is paid */
 	unsigned motor_duty_max;   /* largest duty (0..255) seen on either motor PWM pin */
 	int lockstep_silent;       /* the bench outwaited the lockstep grace: time runs on */
 	uint64_t *profile_cycles;  /* --profile: awake cycles per flash word (NULL when off) */
@@ -206,6 +210,8 @@ static const char usage_text[] =
 	"  --spin-us N        lockstep: poll the pty up to N us for the next sample before blocking\n"
 	"  --imu AX,AY,AZ,GX,GY,GZ  put an ITG3200 (0x68) and an ADXL345 (0x53) on the TWI bus,\n"
 	"                     reading these raw counts (-32768..32767) forever\n"
+	"  --imu-reset US[,gyro|accel]  with --imu: at US us of AVR time the chips (both, or the\n"
+	"                     one named) go back to their power-on registers, as after a supply dip\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -265,6 +271,29 @@ static int parse_imu(const char *text, options_t *opt)
 	return 0;
 }
 
+/* Parses --imu-reset: microseconds, optionally ",gyro" or ",accel" (default both chips). */
+static int parse_imu_reset(const char *text, options_t *opt)
+{
+	char when[32];
+	const char *comma = strchr(text, ',');
+	size_t length = comma ? (size_t)(comma - text) : strlen(text);
+	if (length == 0 || length >= sizeof(when))
+		return -1;
+	memcpy(when, text, length);
+	when[length] = '\0';
+	if (parse_u64(when, &opt->imu_reset_us) < 0 || opt->imu_reset_us > UINT64_MAX / 4000u)
+		return -1;
+	if (!comma)
+		opt->imu_reset_chips = IMU_I2C_BOTH;
+	else if (!strcmp(comma + 1, "gyro"))
+		opt->imu_reset_chips = IMU_I2C_GYRO;
+	else if (!strcmp(comma + 1, "accel"))
+		opt->imu_reset_chips = IMU_I2C_ACCEL;
+	else
+		return -1;
+	return 0;
+}
+
 /* Applies one long option; returns 0, or -1 after reporting a bad value. */
 static int apply_option(options_t *opt, const char *name, const char *value)
 {
@@ -290,6 +319,10 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		report("--imu wants six raw counts AX,AY,AZ,GX,GY,GZ from -32768 to 32767 "
 				"such as 0,0,256,0,0,0, not '%s'", value);
 		return -1;
+	} else if (!strcmp(name, "imu-reset") && parse_imu_reset(value, opt) < 0) {
+		report("--imu-reset wants microseconds of AVR time, optionally ',gyro' or ',accel', "
+				"such as 1500000 or 1500000,gyro, not '%s'", value);
+		return -1;
 	}
 	return 0;
 }
@@ -304,7 +337,7 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
 		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
 		{ "exact-stack", no_argument, 0, 0 }, { "spin-us", required_argument, 0, 0 },
-		{ "imu", required_argument, 0, 0 },
+		{ "imu", required_argument, 0, 0 }, { "imu-reset", required_argument, 0, 0 },
 		{ "help", no_argument, 0, 'h' },
 		{ 0, 0, 0, 0 },
 	};
@@ -707,6 +740,31 @@ static void pace_idle(harness_t *h, avr_cycle_count_t sleep_cycles)
 	h->next_service_cycle = 0;	/* feed the input right after this avr_run() */
 }
 
+/* Adds to the idle debt how far the awake stretch since the last sleep ran ahead of wall
+ * time: busy code runs free (several times faster than the chip) and is paid back in the
+ * next wait, so a firmware that waits awake does not run ahead of the clock on the wall. */
+static void add_awake_debt(harness_t *h)
+{
+	if (h->avr->cycle < h->awake_since_cycle)	/* an AVR reset restarted the count */
+		return;
+	int64_t emulated_ns = cycles_to_ns(h->avr, h->avr->cycle - h->awake_since_cycle);
+	h->idle_debt_ns += emulated_ns - (int64_t)(now_ns() - h->awake_since_ns);
+	if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS)
+		h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
+}
+
+/* One sleep of sleep_cycles: lockstep input, a paced wait, or free. */
+static void sleep_step(harness_t *h, avr_cycle_count_t sleep_cycles)
+{
+	if (lockstep(h) && uart_idle(h) && lockstep_feed(h, sleep_cycles))
+		return;
+	if (!waiting_for_host(h))
+		return;
+	h->idle_debt_ns += cycles_to_ns(h->avr, sleep_cycles);
+	if (h->idle_debt_ns >= IDLE_MIN_WAIT_NS)
+		pace_idle(h, sleep_cycles);
+}
+
 /* avr->sleep: called by avr_run() when the AVR sleeps for sleep_cycles (until its next timer). */
 static void on_avr_sleep(avr_t *avr, avr_cycle_count_t sleep_cycles)
 {
@@ -714,13 +772,10 @@ static void on_avr_sleep(avr_t *avr, avr_cycle_count_t sleep_cycles)
 	h->stats.sleep_cycles += sleep_cycles + 1;	/* avr_run() adds 1 + sleep_cycles after we return */
 	if (h->opt.free_run)
 		return;
-	if (lockstep(h) && uart_idle(h) && lockstep_feed(h, sleep_cycles))
-		return;
-	if (!waiting_for_host(h))
-		return;
-	h->idle_debt_ns += cycles_to_ns(avr, sleep_cycles);
-	if (h->idle_debt_ns >= IDLE_MIN_WAIT_NS)
-		pace_idle(h, sleep_cycles);
+	add_awake_debt(h);
+	sleep_step(h, sleep_cycles);
+	h->awake_since_cycle = avr->cycle + sleep_cycles + 1;	/* what avr_run() makes of it */
+	h->awake_since_ns = now_ns();
 }
 
 /* ---- run loop --------------------------------------------------------------------------- */
@@ -895,12 +950,20 @@ static int setup(harness_t *h)
 		return EXIT_USAGE;
 	if (h->opt.eeprom_file && eeprom_load(h) < 0)
 		return EXIT_USAGE;
+	if (h->opt.imu_reset_chips && !h->opt.imu) {
+		report("--imu-reset needs --imu: there is no IMU on the bus to reset");
+		return EXIT_USAGE;
+	}
 	if (h->opt.imu && imu_i2c_attach(&h->imu, h->avr, &h->opt.imu_sample) < 0) {
 		report("the %s core has no TWI for --imu", h->opt.mcu);
 		return EXIT_USAGE;
 	}
+	if (h->opt.imu_reset_chips)
+		imu_i2c_reset_at(&h->imu, ns_to_cycles(h->avr, (int64_t)(h->opt.imu_reset_us * 1000u)),
+				h->opt.imu_reset_chips);
 	g_harness = h;
 	h->avr->sleep = on_avr_sleep;
+	h->awake_since_ns = now_ns();
 	avr_register_io_write(h->avr, STEP_REGISTER_DATA_ADDR, on_step_register_write, h);
 	if (stats_init(&h->stats, h->avr->ramend, h->opt.step_log, now_ns()) < 0)
 		return EXIT_USAGE;

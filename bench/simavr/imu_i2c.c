@@ -14,12 +14,15 @@
 #include <string.h>
 
 #include <avr_twi.h>
+#include <sim_cycle_timers.h>
 #include <sim_io.h>
 
 #include "imu_i2c.h"
 
 /* ITG3200 registers (datasheet PS-ITG-3200A, section 8). */
 #define ITG_WHO_AM_I      0x00
+#define ITG_DLPF_FS       0x16
+#define ITG_FS_SEL_MASK   0x18   /* bits 4..3: only FS_SEL = 3 (+-2000 deg/s) is specified */
 #define ITG_INT_STATUS    0x1A
 #define ITG_GYRO_XOUT_H   0x1D
 #define ITG_GYRO_ZOUT_L   0x22
@@ -28,6 +31,8 @@
 #define ADXL_DEVID_VALUE  0xE5
 #define ADXL_BW_RATE      0x2C
 #define ADXL_BW_RATE_RESET 0x0A
+#define ADXL_POWER_CTL    0x2D
+#define ADXL_MEASURE      0x08   /* POWER_CTL bit 3: out of standby */
 #define ADXL_DATAX0       0x32
 #define ADXL_DATAZ1       0x37
 
@@ -58,6 +63,7 @@ static void put_little_endian(uint8_t *at, int16_t value)
 
 void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample)
 {
+	imu->sample = *sample;
 	uint8_t *g = &imu->gyro.regs[ITG_GYRO_XOUT_H];
 	put_big_endian(g, sample->gx);
 	put_big_endian(g + 2, sample->gy);
@@ -109,11 +115,22 @@ static void on_write(imu_i2c_t *imu, uint8_t address_byte, uint8_t data)
 	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
 }
 
+/* A data register of a chip that does not measure (ADXL345 in standby, ITG3200 outside
+ * FS_SEL = 3) reads 0: what the firmware reads after a power-on reset it did not notice. */
+static int reads_zero(const imu_i2c_t *imu, const imu_chip_t *chip, uint8_t reg)
+{
+	if (chip == &imu->accel)
+		return reg >= ADXL_DATAX0 && reg <= ADXL_DATAZ1 && !(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE);
+	return reg >= ITG_GYRO_XOUT_H && reg <= ITG_GYRO_ZOUT_L &&
+			(chip->regs[ITG_DLPF_FS] & ITG_FS_SEL_MASK) != ITG_FS_SEL_MASK;
+}
+
 /* The master wants a byte from the selected chip: the register at the pointer. */
 static void on_read(imu_i2c_t *imu, uint8_t address_byte)
 {
 	imu_chip_t *chip = imu->selected;
-	answer(imu, TWI_COND_READ, address_byte, chip->regs[chip->pointer]);
+	uint8_t value = reads_zero(imu, chip, chip->pointer) ? 0 : chip->regs[chip->pointer];
+	answer(imu, TWI_COND_READ, address_byte, value);
 	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
 }
 
@@ -136,16 +153,44 @@ static void on_bus_event(avr_irq_t *irq, uint32_t value, void *param)
 		on_read(imu, addr);
 }
 
+void imu_i2c_power_on_reset(imu_i2c_t *imu, int chips)
+{
+	if (chips & IMU_I2C_GYRO) {
+		chip_reset(&imu->gyro, IMU_I2C_ITG3200_ADDR, register_span(ITG_INT_STATUS, ITG_GYRO_ZOUT_L));
+		imu->gyro.regs[ITG_WHO_AM_I] = IMU_I2C_ITG3200_ADDR & 0x7E;	/* ID bits 6..1 */
+	}
+	if (chips & IMU_I2C_ACCEL) {
+		chip_reset(&imu->accel, IMU_I2C_ADXL345_ADDR,
+				register_span(ADXL_DEVID, ADXL_DEVID) | register_span(ADXL_DATAX0, ADXL_DATAZ1));
+		imu->accel.regs[ADXL_DEVID] = ADXL_DEVID_VALUE;
+		imu->accel.regs[ADXL_BW_RATE] = ADXL_BW_RATE_RESET;
+	}
+	imu->selected = NULL;      /* a transaction under way dies with the supply */
+	imu_i2c_set_sample(imu, &imu->sample);
+}
+
+static avr_cycle_count_t on_reset_due(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	(void)when;
+	imu_i2c_t *imu = param;
+	imu_i2c_power_on_reset(imu, imu->reset_chips);
+	return 0;                  /* one-shot */
+}
+
+void imu_i2c_reset_at(imu_i2c_t *imu, uint64_t cycle, int chips)
+{
+	imu->reset_chips = chips;
+	uint64_t now = imu->avr->cycle;
+	avr_cycle_timer_register(imu->avr, cycle > now ? cycle - now : 1, on_reset_due, imu);
+}
+
 int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample)
 {
 	memset(imu, 0, sizeof(*imu));
-	chip_reset(&imu->gyro, IMU_I2C_ITG3200_ADDR, register_span(ITG_INT_STATUS, ITG_GYRO_ZOUT_L));
-	imu->gyro.regs[ITG_WHO_AM_I] = IMU_I2C_ITG3200_ADDR & 0x7E;	/* ID bits 6..1 */
-	chip_reset(&imu->accel, IMU_I2C_ADXL345_ADDR,
-			register_span(ADXL_DEVID, ADXL_DEVID) | register_span(ADXL_DATAX0, ADXL_DATAZ1));
-	imu->accel.regs[ADXL_DEVID] = ADXL_DEVID_VALUE;
-	imu->accel.regs[ADXL_BW_RATE] = ADXL_BW_RATE_RESET;
-	imu_i2c_set_sample(imu, sample);
+	imu->avr = avr;
+	imu->sample = *sample;
+	imu_i2c_power_on_reset(imu, IMU_I2C_BOTH);
 	avr_irq_t *from_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT);
 	imu->to_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
 	if (!from_avr || !imu->to_avr)

@@ -27,6 +27,9 @@ typedef struct imu_chip {
 	uint8_t pointer;           /* next register read or written (auto-increments) */
 } imu_chip_t;
 
+/* Which chips a power-on reset hits (imu_i2c_power_on_reset). */
+enum { IMU_I2C_GYRO = 1, IMU_I2C_ACCEL = 2, IMU_I2C_BOTH = 3 };
+
 typedef struct imu_i2c {
 	imu_chip_t gyro;           /* ITG3200 */
 	imu_chip_t accel;          /* ADXL345 */
@@ -34,6 +37,9 @@ typedef struct imu_i2c {
 	int reading;               /* the selected chip was addressed with SLA+R */
 	int pointer_next;          /* SLA+W: the next byte written sets the register pointer */
 	avr_irq_t *to_avr;         /* the TWI's TWI_IRQ_INPUT: our ACKs and read bytes */
+	imu_sample_t sample;       /* what the chips measure once configured */
+	avr_t *avr;
+	int reset_chips;           /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
 } imu_i2c_t;
 
 /* Resets both chips to their power-on registers, holding sample; then answers on TWI 0 of
@@ -42,5 +48,13 @@ int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample);
 
 /* Puts sample in both chips' data registers (the next read returns it). */
 void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample);
+
+/* The chips' power-on state, as after a supply dip: registers back to their reset values.
+ * Until the firmware configures them again, the ADXL345 stays in standby (its data
+ * registers read 0) and the ITG3200 outside FS_SEL = 3 (the model's gyro data read 0). */
+void imu_i2c_power_on_reset(imu_i2c_t *imu, int chips);
+
+/* Schedules imu_i2c_power_on_reset(imu, chips) at AVR cycle `cycle` (one-shot). */
+void imu_i2c_reset_at(imu_i2c_t *imu, uint64_t cycle, int chips);
 
 #endif /* IMU_I2C_H */

@@ -59,6 +59,12 @@ uint8_t hal_imu_begin(void)
     return backend == HAL_BACKEND_HIL ? 0 : HOST_I2C_ERR_NACK;
 }
 
+uint8_t hal_imu_verify(bool *restored)
+{
+    *restored = false;
+    return backend == HAL_BACKEND_HIL ? 0 : HOST_I2C_ERR_NACK;
+}
+
 uint8_t hal_imu_read(imu_raw_t *raw)
 {
     if (backend != HAL_BACKEND_HIL) {

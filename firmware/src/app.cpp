@@ -37,6 +37,7 @@ static uint32_t step_count;
 static uint16_t step_us;           /* duration of the last step's computation, firmware timer */
 static uint16_t stack_free;
 static uint8_t imu_error;          /* normal mode: last I2C error, 0 = IMU present */
+static bool imu_verify_due;        /* normal mode: read the IMU's setup back before the next telemetry */
 static bool hil_mode;
 static bool hil_have_prev;
 static bool hil_link_lost;
@@ -218,6 +219,7 @@ static void hil_leave(void)
     out_flags = BALANCE_STATUS_MOTORS_OFF;
     next_step_us = hal_time_us();
     last_step_us = next_step_us; /* the first normal step's dt is not the whole HIL session */
+    imu_verify_due = true;       /* the IMU may have lost power while the link drove the steps */
     say(MAV_SEVERITY_INFO, PSTR("normal mode: IMU on I2C"));
 }
 
@@ -248,6 +250,25 @@ static void imu_check(uint8_t err)
     imu_error = err;
 }
 
+/* Reads the IMU's setup back, configures it again if it was lost, and says so. */
+static void imu_verify(void)
+{
+    bool restored = false;
+    uint8_t err = hal_imu_verify(&restored);
+    imu_verify_due = false;
+    imu_check(err);
+    if (err == 0 && restored) {
+        say(MAV_SEVERITY_WARNING, PSTR("IMU had reset (supply dip?): configured again"));
+    }
+}
+
+/* An ADXL345 reads exactly 0 on all axes only in standby, where a supply dip leaves it
+ * (in free fall its noise still moves the counts): its setup, and the gyro's, is gone. */
+static bool imu_lost_setup(const imu_raw_t *raw)
+{
+    return raw->ax == 0 && raw->ay == 0 && raw->az == 0;
+}
+
 /* dt of a normal-mode step: the nominal period unless the step came more than 5 % off it
  * (micros() jitters by its 4 us resolution; a constant dt also spares the EnKF the
  * recomputation of its per-dt constants, which costs some 13,000 cycles). */
@@ -270,6 +291,14 @@ static void normal_step(uint32_t now_us)
         hal_motor_write(0, 0);
         out_flags = BALANCE_STATUS_IMU_ABSENT | BALANCE_STATUS_MOTORS_OFF;
         hal_step_mark(HAL_MARK_DISCARD); /* no control step ran */
+        return;
+    }
+    if (imu_lost_setup(&raw)) {
+        hal_motor_write(0, 0);
+        out_flags = BALANCE_STATUS_IMU_RESET | BALANCE_STATUS_MOTORS_OFF;
+        imu_verify_due = true;           /* configured again right after this step */
+        telemetry_raw_imu(now_us, &raw); /* what was read, for the record */
+        hal_step_mark(HAL_MARK_DISCARD);
         return;
     }
     run_step(&raw, dt_s, 0, true);
@@ -308,6 +337,10 @@ static void normal_schedule(uint32_t now_us, uint32_t now_ms)
     }
     if (step_due_soon(hal_time_us())) {
         return;
+    }
+    if (imu_verify_due) {
+        imu_verify();
+        return; /* the telemetry follows in the next pass, if the step still leaves time */
     }
     if (imu_error == 0 && due_ms(now_ms, &next_state_ms, params.telem_hz)) {
         send_state();
@@ -469,6 +502,7 @@ void app_loop(void)
         next_heartbeat_ms += HEARTBEAT_PERIOD_MS;
         send_heartbeat();
         stack_free = hal_stack_free(); /* a scan of the free RAM: once a second, outside any step */
+        imu_verify_due = !hil_mode;    /* and the IMU's setup, read back (normal mode) */
     }
     if (hil_mode) {
         hal_idle();

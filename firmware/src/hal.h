@@ -31,6 +31,9 @@ void hal_select(hal_backend_t backend);
 hal_backend_t hal_backend(void);
 /* AVR: configure ITG3200 and ADXL345 (datasheet settings); 0 = both answered, else the I2C error. HIL: 0. */
 uint8_t hal_imu_begin(void);
+/* AVR: read back the chips' configuration and configure them again if a register lost
+ * its value (a supply dip resets them); *restored says so. 0, else the I2C error. HIL: 0. */
+uint8_t hal_imu_verify(bool *restored);
 /* Read one raw sample: AVR over I2C (0 = ok, else the I2C error), HIL the last sample put (0). */
 uint8_t hal_imu_read(imu_raw_t *raw);
 /* HIL backend input: the sample the next hal_imu_read returns. */

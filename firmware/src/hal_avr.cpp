@@ -157,6 +157,33 @@ uint8_t hal_imu_begin(void)
     return err != 0 ? err : accel_begin();
 }
 
+/* 0 with *intact saying whether `reg` of the chip at addr still holds `expected`. */
+static uint8_t i2c_reg_is(uint8_t addr, uint8_t reg, uint8_t expected, bool *intact)
+{
+    uint8_t value = 0;
+    uint8_t err = i2c_read_regs(addr, reg, &value, 1);
+    *intact = *intact && err == 0 && value == expected;
+    return err;
+}
+
+uint8_t hal_imu_verify(bool *restored)
+{
+    *restored = false;
+    if (backend == HAL_BACKEND_HIL) {
+        return 0;
+    }
+    bool intact = true;
+    uint8_t err = i2c_reg_is(BOARD_I2C_ITG3200, ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ, &intact);
+    if (err == 0) err = i2c_reg_is(BOARD_I2C_ITG3200, ITG_PWR_MGM, ITG_CLK_PLL_X, &intact);
+    if (err == 0) err = i2c_reg_is(BOARD_I2C_ADXL345, ADXL_POWER_CTL, ADXL_MEASURE, &intact);
+    if (err == 0) err = i2c_reg_is(BOARD_I2C_ADXL345, ADXL_DATA_FORMAT, ADXL_FULL_RES_16G, &intact);
+    if (err != 0 || intact) {
+        return err;
+    }
+    *restored = true;
+    return hal_imu_begin();
+}
+
 static uint8_t imu_read_i2c(imu_raw_t *raw)
 {
     uint8_t g[6];

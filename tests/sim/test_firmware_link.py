@@ -1,6 +1,8 @@
 """The real AVR firmware in simavr, over its pty, through the same Link as a USB-serial port."""
 from __future__ import annotations
 
+import time
+
 import pytest
 
 from bench.mav import Mav
@@ -52,12 +54,14 @@ def test_burst_over_4kb_arrives_complete(mav: Mav):
     d = mav.dialect
     request = d.MAVLink_param_request_list_message(1, 1)
     mav.link.write(b"".join(request.pack(mav.mav) for _ in range(7)))
-    frames = []
-    while True:
-        msg = mav.recv(timeout_s=1.0)
-        if msg is None:
-            break
-        frames.append(msg)
+    # until 1 s passes without a PARAM_VALUE: a HEARTBEAT comes every second, so waiting for
+    # 1 s of silence could last forever
+    frames, last_value_at = [], time.monotonic()
+    while time.monotonic() - last_value_at < 1.0:
+        msg = mav.recv(timeout_s=0.1)
+        if msg is not None:
+            frames.append(msg)
+            last_value_at = time.monotonic() if msg.get_type() == "PARAM_VALUE" else last_value_at
     values = [m for m in frames if m.get_type() == "PARAM_VALUE"]
     total_bytes = sum(len(m.get_msgbuf()) for m in values)
     count = values[0].param_count if values else 0

@@ -27,9 +27,9 @@ def sim_firmware(bench_target, firmware):
     return firmware
 
 
-def boot_with_imu(elf, imu) -> tuple[SimLink, Mav, list]:
+def boot_with_imu(elf, imu, **harness_options) -> tuple[SimLink, Mav, list]:
     """A free-running harness with the emulated IMU, after the firmware's first HEARTBEAT."""
-    link = SimLink(SimHarness(elf, imu=imu, free_run=True, step_log=True).start())
+    link = SimLink(SimHarness(elf, imu=imu, free_run=True, step_log=True, **harness_options).start())
     mav = Mav(link)
     before: list = []
     mav.wait_heartbeat(keep_others=before)
@@ -90,6 +90,48 @@ def test_normal_mode_steps_keep_their_period(sim_firmware, name, params):
     assert not off, f"{name}: step intervals off the 10 ms period by more than 1 %: {off} (all: {intervals})"
     print(f"\n{name}: {len(stamps) - 1} intervals {dict(intervals)}, worst step "
           f"{worst_busy} busy cycles")
+    said = texts(messages)
+    assert not any("IMU had reset" in t for t in said), f"{name}: an intact IMU was configured again: {said}"
     heartbeats = sum(m.get_type() == "HEARTBEAT" for m in messages)
     assert heartbeats >= 2, f"{name}: only {heartbeats} HEARTBEATs in {SECONDS} s: the test missed them"
     assert worst_busy <= ENKF16_BUDGET, f"{name}: a normal-mode step took {worst_busy} cycles > {ENKF16_BUDGET}"
+
+
+RESET_US = 1_500_000
+SAMPLE = (-40, 12, 250, -300, 77, 5)
+
+
+def readings_after_reset(elf, chip: str) -> tuple[list, list[str]]:
+    """(time_us, accel, gyro) of every RAW_IMU from 0.1 s before the emulated chips lose their
+    setup at RESET_US until 1.5 s after, and the STATUSTEXTs of the whole run."""
+    link, mav, before = boot_with_imu(elf, SAMPLE, imu_reset_us=RESET_US, imu_reset_chip=chip)
+    with link:
+        messages = collect(mav, (RESET_US + 1_500_000) / 1e6)
+    readings = [(m.time_usec, (m.xacc, m.yacc, m.zacc), (m.xgyro, m.ygyro, m.zgyro))
+                for m in messages if m.get_type() == "RAW_IMU" and m.time_usec >= RESET_US - 100_000]
+    return readings, texts(before + messages)
+
+
+def test_a_supply_dip_of_the_imu_is_repaired_at_the_next_step(sim_firmware):
+    """Both chips back at their power-on registers: the ADXL345 in standby reads 0 on every
+    axis, which the firmware takes for a lost setup: motors off for that step, the chips
+    configured again before the next one."""
+    readings, said = readings_after_reset(sim_firmware, "both")
+    zero = [t for t, accel, _ in readings if accel == (0, 0, 0)]
+    assert zero and zero[0] >= RESET_US, f"no zero reading after the reset at {RESET_US} us: {readings[:15]}"
+    assert len(zero) == 1, f"{len(zero)} zero readings after the dip ({zero}): the setup was not restored at once"
+    later = {(accel, gyro) for t, accel, gyro in readings if t > zero[0]}
+    assert later == {(SAMPLE[:3], SAMPLE[3:])}, f"after the repair the firmware read {later}, not {SAMPLE}"
+    assert any("IMU had reset" in t for t in said), f"the repair was not reported: {said}"
+
+
+def test_a_gyro_that_lost_its_setup_is_found_by_the_once_a_second_check(sim_firmware):
+    """Only the ITG3200 back at power-on (no accelerometer sign): the read-back of the
+    setup, once a second with the HEARTBEAT, finds it within a second."""
+    readings, said = readings_after_reset(sim_firmware, "gyro")
+    dead = [t for t, _, gyro in readings if gyro == (0, 0, 0)]
+    assert dead and dead[0] >= RESET_US, f"the gyro never read 0 after its reset at {RESET_US} us: {readings[:15]}"
+    assert dead[-1] - dead[0] < 1_010_000, f"the gyro read 0 from {dead[0]} to {dead[-1]} us: the check missed it"
+    assert readings[-1][2] == SAMPLE[3:], f"the gyro reads {readings[-1][2]} at the end, not {SAMPLE[3:]}"
+    assert all(accel == SAMPLE[:3] for _, accel, _ in readings), "the accelerometer's readings changed"
+    assert any("IMU had reset" in t for t in said), f"the repair was not reported: {said}"

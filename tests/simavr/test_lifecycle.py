@@ -94,11 +94,18 @@ def test_non_avr_firmware_is_refused(simavr_build, tmp_path, content, message):
     ("--freq", "16MHz"), ("--spin-us", "-5"), ("--spin-us", "100001"),
     ("--imu", "0,0,256,0,0"), ("--imu", "0,0,256,0,0,0,0"), ("--imu", "0,0,32768,0,0,0"),
     ("--imu", "0,0,256,0,0,x"), ("--imu", "0,,256,0,0,0"), ("--imu", "0, 0,256,0,0,0"),
+    ("--imu-reset", ""), ("--imu-reset", "-1"), ("--imu-reset", "1000,magnetometer"), ("--imu-reset", ",gyro"),
 ])
 def test_bad_option_value_is_refused(simavr_build, option, value):
     result = subprocess.run([str(simavr_build), "--firmware", str(FIRMWARE), option, value],
                             capture_output=True, text=True, timeout=5)
     assert result.returncode == EXIT_USAGE and option in result.stderr, result.stderr
+
+
+def test_imu_reset_without_an_imu_is_refused(simavr_build):
+    result = subprocess.run([str(simavr_build), "--firmware", str(FIRMWARE), "--imu-reset", "1000"],
+                            capture_output=True, text=True, timeout=5)
+    assert result.returncode == EXIT_USAGE and "needs --imu" in result.stderr, result.stderr
 
 
 @pytest.mark.parametrize("command, code, message", [
@@ -157,5 +164,5 @@ def test_help_lists_the_options(simavr_build):
     result = subprocess.run([str(HARNESS), "--help"], capture_output=True, text=True, timeout=5)
     assert result.returncode == 0
     for option in ("--firmware", "--mcu", "--freq", "--pty-file", "--stats", "--step-log",
-                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack", "--spin-us", "--imu"):
+                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack", "--spin-us", "--imu", "--imu-reset"):
         assert option in result.stdout, f"--help does not mention {option}"

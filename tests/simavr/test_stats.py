@@ -210,3 +210,19 @@ def test_speed_report(start_harness):
     print(f"\nbusy: {busy_mhz:.1f} MHz emulated; AVR->pty burst: {burst_bps / 1e3:.0f} kB/s "
           f"(line rate in emulated time: {16e6 / 176 / 1e3:.1f} kB/s)")
     assert busy_mhz > 0 and burst_bps > 0
+
+
+def test_busy_time_is_paid_back_so_time_keeps_to_the_wall(start_harness):
+    """A firmware awake half of every tick (it waits awake for its next step): busy code runs
+    several times faster than the chip, and without paying that back in the next sleep the
+    AVR's time ran ahead of the wall by about a third."""
+    port = start_harness().open_and_boot()
+    ticks = 500
+    started = time.monotonic()
+    port.write(b"H" + ticks.to_bytes(2, "big"))
+    reply = read_exactly(port, 1)
+    wall_s = time.monotonic() - started
+    emulated_s = ticks * 1.024e-3
+    print(f"\nhalf busy: {emulated_s:.3f} s emulated in {wall_s:.3f} s wall")
+    assert reply == b"h", f"bad reply {reply!r}"
+    assert wall_s >= emulated_s - 0.01, f"a half-busy AVR ran ahead of wall time: {emulated_s:.3f} s in {wall_s:.3f} s"

@@ -16,6 +16,9 @@
  *   'L' n       step of n * 1000 busy cycles with interrupts on, while Timer0 (restarted)
  *               overflows and 60 bytes go out through the UDRE interrupt; reply 'l' + the
  *               overflows seen (uint8): the step's cycles fix the cycle of every interrupt
+ *   'H' hi lo   (hi << 8 | lo) Timer0 ticks, each busy for HALF_BUSY_CYCLES with interrupts
+ *               on and asleep for the rest (as a firmware that waits awake for its next
+ *               step); reply 'h'
  *   'C'         sleep with interrupts off (simavr: cpu_Done)
  *   'X'         write outside SRAM (simavr: crash)
  */
@@ -32,6 +35,7 @@
 #ifndef BUSY_CYCLES
 #define BUSY_CYCLES 10000UL
 #endif
+#define HALF_BUSY_CYCLES 8000UL	/* half of a 1.024 ms Timer0 tick at 16 MHz (16,384) */
 #ifndef BOOT_BURST_BYTES
 #define BOOT_BURST_BYTES 0
 #endif
@@ -208,6 +212,18 @@ static void busy_with_interrupts(uint8_t thousands)
 	tx_put(seen);
 }
 
+/* 'H': ticks of half busy, half asleep time; the AVR's time is ticks * 1.024 ms. */
+static void half_busy(uint16_t ticks)
+{
+	while (ticks--) {
+		uint8_t tick = (uint8_t)timer0_overflows;	/* its low byte: one load, atomic */
+		__builtin_avr_delay_cycles(HALF_BUSY_CYCLES);
+		while ((uint8_t)timer0_overflows == tick)
+			idle_unless(0);
+	}
+	tx_put('h');
+}
+
 /* Uses at least 16 bytes of stack per level. */
 static uint8_t __attribute__((noinline)) recurse(uint8_t depth)
 {
@@ -260,6 +276,7 @@ static void run_command(uint8_t command)
 	case 'T': send_ticks(); break;
 	case 'D': a = rx_get(); recurse(a); tx_put('d'); break;
 	case 'L': busy_with_interrupts(rx_get()); break;
+	case 'H': a = rx_get(); b = rx_get(); half_busy((uint16_t)(a << 8 | b)); break;
 	case 'C': cli(); sleep_enable(); sleep_cpu(); break;
 	case 'X': *(volatile uint8_t *)0x4000 = 1; break;
 	case 'M': a = rx_get(); motor_pwm(a); tx_put('m'); break;
