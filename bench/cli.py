@@ -209,7 +209,8 @@ def _speed(text: str) -> float:
     return speed
 
 
-_INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"))
+_INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"),
+              ("--baud", "baud"))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -263,7 +264,7 @@ def _add_replay_parser(sub) -> None:
     replay.add_argument("file", metavar="FILE.tlog", help="the recording")
     replay.add_argument("--into", metavar="sim|DEVICE", help="replay the sensor samples into this firmware target")
     replay.add_argument("--firmware", help="AVR ELF to run with --into sim (default: build the checkout's firmware)")
-    replay.add_argument("--baud", type=_baud, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
+    replay.add_argument("--baud", type=_baud, help=f"with --into: UART baud rate (default: {DEFAULT_BAUD})")
     replay.add_argument("--json", action="store_true", help="with --into: print exactly one JSON object")
     replay.add_argument("--tolerance", type=float, help="with --into: largest difference that still passes")
     replay.add_argument("--set", action="append", type=_parse_set, metavar="NAME=VALUE",

@@ -198,14 +198,16 @@ class Mav:
         return msg.param_value
 
     # -- commands ------------------------------------------------------------
-    def command(self, command: int, *params: float, timeout_s: float = 1.0, retry_s: float | None = None) -> int:
+    def command(self, command: int, *params: float, timeout_s: float = 1.0, retry_s: float | None = None,
+                keep_others: list | None = None) -> int:
         """COMMAND_LONG to the firmware; returns the MAV_RESULT of its COMMAND_ACK. With retry_s
-        (only for commands that may run twice) it is sent again each time retry_s passes."""
+        (only for commands that may run twice) it is sent again each time retry_s passes; what
+        arrives before the ACK goes to keep_others when given."""
         values = [float(p) for p in params] + [0.0] * (7 - len(params))
         message = self.dialect.MAVLink_command_long_message(FIRMWARE_SYSTEM_ID, FIRMWARE_COMPONENT_ID,
                                                             command, 0, *values)
         ack = self._ask(lambda: self.send(message), ["COMMAND_ACK"], lambda m: m.command == command, timeout_s,
-                        None, retry_s)
+                        keep_others, retry_s)
         if ack is None:
             raise HandshakeError(f"no COMMAND_ACK for command {command} from {self.link.name} within {timeout_s:.1f} s")
         return ack.result

@@ -21,7 +21,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from bench.errors import BenchError
-from bench.link import open_link
+from bench.link import DEFAULT_BAUD, open_link
 from bench.mav import FIRMWARE_SYSTEM_ID, Mav
 from bench.runner import boot_hil, step_replies
 from bench.tlog import TlogReader
@@ -252,7 +252,8 @@ def cmd_replay_into(args) -> int:
     tolerance = args.tolerance if args.tolerance is not None else 0.0
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise ReplayError(f"--tolerance {tolerance}: give a non-negative number")
-    report = replay_into(path, args.into, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
+    report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD,
+                         firmware=Path(args.firmware) if args.firmware else None,
                          overrides=overrides, tolerance=tolerance)
     if report.damage:
         print(f"bench: {path}: replayed up to the {report.damage}", file=sys.stderr)

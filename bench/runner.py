@@ -323,6 +323,9 @@ class LockstepRunner:
     def run(self, duration_s: float, progress: Callable[[int, int], None] | None = None) -> bool:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""
         steps = int(round(duration_s * 1e6 / self.period_us))
+        if steps == 0:
+            raise RideError(f"a {duration_s:g} s ride is not one control step of LOOP_MS = {self.period_us / 1000:g} ms: "
+                            f"give a duration of at least {self.period_us / 1e6:g} s")
         sample = self.plant.sample()
         upright = True
         for n in range(steps):

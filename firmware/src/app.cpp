@@ -81,11 +81,17 @@ static uint8_t system_status(void)
     return MAV_STATE_ACTIVE;
 }
 
+/* The last step drove the motors (HEARTBEAT's SAFETY_ARMED). */
+static bool motors_active(void)
+{
+    return !(out_flags & BALANCE_STATUS_MOTORS_OFF) && (hil_mode || imu_error == 0);
+}
+
 static void send_heartbeat(void)
 {
     uint8_t base_mode = MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
     if (hil_mode) base_mode |= MAV_MODE_FLAG_HIL_ENABLED;
-    if (!(out_flags & BALANCE_STATUS_MOTORS_OFF) && (hil_mode || imu_error == 0)) {
+    if (motors_active()) {
         base_mode |= MAV_MODE_FLAG_SAFETY_ARMED;
     }
     telemetry_heartbeat(base_mode, (uint32_t)params.filter, system_status());
@@ -418,8 +424,15 @@ static void params_save(void)
 
 /* ---------------------------------------------------------- commands */
 
+/* MAV_CMD_PREFLIGHT_STORAGE: param1 0 load from EEPROM, 1 save, 2 defaults. Refused while
+ * the robot balances on its own: a save blocks the loop for some 250 ms (EEPROM writes of
+ * 3.4 ms a byte) and every action restarts the filter, either of which can drop it. */
 static uint8_t command_storage(float action)
 {
+    if (!hil_mode && motors_active()) {
+        say(MAV_SEVERITY_WARNING, PSTR("storage refused: lay the robot down (motors off)"));
+        return MAV_RESULT_TEMPORARILY_REJECTED;
+    }
     if (action == 0.0f) {
         params_load();
     } else if (action == 1.0f) {

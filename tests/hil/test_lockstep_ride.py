@@ -82,6 +82,11 @@ def test_control_period_comes_from_loop_ms(hil):
     assert times[1] - times[0] == pytest.approx(0.020), f"period {times[1] - times[0]} s with LOOP_MS=20"
 
 
+def test_a_ride_shorter_than_one_control_period_is_refused(hil):
+    with pytest.raises(RideError, match="not one control step of LOOP_MS = 20 ms"):
+        hil("default", duration_s=0.01, overrides={"LOOP_MS": 20})
+
+
 def _boot_runner(elf, plant_factory):
     link = SimLink(SimHarness(elf).start())
     runner = LockstepRunner(Mav(link), plant_factory(), reply_timeout_s=0.5)

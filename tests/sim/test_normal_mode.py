@@ -135,3 +135,27 @@ def test_a_gyro_that_lost_its_setup_is_found_by_the_once_a_second_check(sim_firm
     assert readings[-1][2] == SAMPLE[3:], f"the gyro reads {readings[-1][2]} at the end, not {SAMPLE[3:]}"
     assert all(accel == SAMPLE[:3] for _, accel, _ in readings), "the accelerometer's readings changed"
     assert any("IMU had reset" in t for t in said), f"the repair was not reported: {said}"
+
+
+LYING = (256, 0, 0, 0, 0, 0)           # gravity along the chassis x axis: pitched 90 deg
+
+
+@pytest.mark.parametrize("sample, armed", [(AT_REST, True), (LYING, False)], ids=["balancing", "lying"])
+def test_storage_commands_wait_until_the_robot_lies_down(sim_firmware, tmp_path, sample, armed):
+    """A save blocks the loop for some 250 ms and every storage action restarts the filter:
+    refused while the motors balance the robot, done once the tilt failsafe has them off."""
+    eeprom = tmp_path / "eeprom.bin"
+    link, mav, _ = boot_with_imu(sim_firmware, sample, eeprom=eeprom)
+    with link:
+        d = mav.dialect
+        hb = mav.recv_match(["HEARTBEAT"], 2.0)
+        assert bool(hb.base_mode & d.MAV_MODE_FLAG_SAFETY_ARMED) == armed, f"HEARTBEAT base_mode {hb.base_mode:#x}"
+        mav.set_param("R_ANGLE", 0.5)
+        before_ack: list = []
+        result = mav.command(d.MAV_CMD_PREFLIGHT_STORAGE, 1, keep_others=before_ack)
+        said = texts(before_ack + collect(mav, 0.3))
+    expected = d.MAV_RESULT_TEMPORARILY_REJECTED if armed else d.MAV_RESULT_ACCEPTED
+    assert result == expected, f"PREFLIGHT_STORAGE save answered {result}, expected {expected}"
+    saved = eeprom.read_bytes() != b"\xff" * len(eeprom.read_bytes())
+    assert saved != armed, f"EEPROM {'written' if saved else 'blank'} after the save was answered {result}"
+    assert any("storage refused" in t for t in said) == armed, f"STATUSTEXT after the save: {said}"

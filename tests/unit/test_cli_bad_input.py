@@ -131,6 +131,7 @@ def test_a_baud_the_firmware_cannot_run_at(capsys, command, baud):
     (["--tolerance", "0.1"], "--tolerance"),
     (["--set", "PID_P=1"], "--set"),
     (["--rrd", "out.rrd", "--json", "--tolerance", "0.1"], "--json, --tolerance"),
+    (["--baud", "115200"], "--baud"),
 ])
 def test_into_options_without_into(capsys, tmp_path, argv, names):
     _refused(capsys, ["replay", str(tmp_path / "x.tlog"), *argv], names)
