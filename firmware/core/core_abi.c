@@ -5,8 +5,9 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "balance.h"
+#include "clock.h"
 
-/* Size in bytes of the core struct named by which (0..8), 0 if unknown. */
+/* Size in bytes of the core struct named by which (0..12), 0 if unknown. */
 uint16_t core_abi_sizeof(uint8_t which);
 
 uint16_t core_abi_sizeof(uint8_t which)
@@ -24,6 +25,7 @@ uint16_t core_abi_sizeof(uint8_t which)
     case 9: return sizeof(balance_t);
     case 10: return sizeof(params_info_t);
     case 11: return sizeof(rng_t);
+    case 12: return sizeof(clock64_t);
     default: return 0;
     }
 }

@@ -19,6 +19,7 @@
 
 extern "C" {
 #include "balance.h" /* the pure core is C */
+#include "clock.h"
 #include "params.h"
 }
 
@@ -38,6 +39,7 @@ static uint16_t step_us;           /* duration of the last step's computation, f
 static uint16_t stack_free;
 static uint8_t imu_error;          /* normal mode: last I2C error, 0 = IMU present */
 static bool imu_verify_due;        /* normal mode: read the IMU's setup back before the next telemetry */
+static clock64_t normal_clock;     /* normal mode's time stamps: micros() carried past its 71.6 min wrap */
 static bool hil_mode;
 static bool hil_have_prev;
 static bool hil_link_lost;
@@ -225,6 +227,8 @@ static void hil_leave(void)
     out_flags = BALANCE_STATUS_MOTORS_OFF;
     next_step_us = hal_time_us();
     last_step_us = next_step_us; /* the first normal step's dt is not the whole HIL session */
+    /* micros() may have wrapped unseen during HIL: the stamps go on from millis() (49 days) */
+    clock64_start(&normal_clock, (uint64_t)hal_time_ms() * 1000u, next_step_us);
     imu_verify_due = true;       /* the IMU may have lost power while the link drove the steps */
     say(MAV_SEVERITY_INFO, PSTR("normal mode: IMU on I2C"));
 }
@@ -289,6 +293,7 @@ static void normal_step(uint32_t now_us)
 {
     float dt_s = normal_dt_s(now_us - last_step_us);
     last_step_us = now_us;
+    uint64_t stamp_us = clock64_extend(&normal_clock, now_us);
     hal_step_mark(HAL_MARK_OPEN);
     imu_raw_t raw;
     uint8_t err = hal_imu_read(&raw);
@@ -303,13 +308,13 @@ static void normal_step(uint32_t now_us)
         hal_motor_write(0, 0);
         out_flags = BALANCE_STATUS_IMU_RESET | BALANCE_STATUS_MOTORS_OFF;
         imu_verify_due = true;           /* configured again right after this step */
-        telemetry_raw_imu(now_us, &raw); /* what was read, for the record */
+        telemetry_raw_imu(stamp_us, &raw); /* what was read, for the record */
         hal_step_mark(HAL_MARK_DISCARD);
         return;
     }
     run_step(&raw, dt_s, 0, true);
-    out_time_us = now_us;
-    telemetry_raw_imu(now_us, &raw);
+    out_time_us = stamp_us;
+    telemetry_raw_imu(stamp_us, &raw);
     hal_step_mark(HAL_MARK_CLOSE);
 }
 
@@ -499,6 +504,7 @@ void app_setup(void)
     next_attitude_ms = now_ms;
     last_step_us = hal_time_us();
     next_step_us = last_step_us;
+    clock64_start(&normal_clock, last_step_us, last_step_us);
 }
 
 void app_loop(void)

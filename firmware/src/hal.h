@@ -40,7 +40,7 @@ uint8_t hal_imu_read(imu_raw_t *raw);
 void hal_hil_put_sample(const imu_raw_t *raw);
 /* Drive the motors, -255..255 each (positive forward); HIL keeps the pins off. */
 void hal_motor_write(int16_t pwm_left, int16_t pwm_right);
-/* Microseconds since boot (4 us resolution, wraps after 71 minutes). */
+/* Microseconds since boot (4 us resolution, wraps after 71.6 minutes: see core/clock.h). */
 uint32_t hal_time_us(void);
 /* HIL mode: hold (true) or release the millis tick (Timer0 overflow interrupt), so that it
  * cannot land inside the handling of a message at a time set by the wall clock. No-op on the robot. */

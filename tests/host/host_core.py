@@ -41,6 +41,10 @@ class Rng(C.Structure):
     _fields_ = [("state", C.c_uint32), ("left", C.c_uint8)]
 
 
+class Clock64(C.Structure):
+    _fields_ = [("now_us", C.c_uint64), ("last_us", C.c_uint32)]
+
+
 class Enkf(C.Structure):
     _fields_ = [(n, C.c_float) for n in (
         "angle", "bias", "var_angle", "ref_a", "ref_b", "sum_u", "sum_v", "inv_n",
@@ -91,7 +95,7 @@ class Balance(C.Structure):
 
 
 ABI = [ImuRaw, ImuSi, KalmanParams, KalmanState, Enkf, PidParams, PidState, Params,
-       BalanceOut, Balance, ParamsInfo, Rng]
+       BalanceOut, Balance, ParamsInfo, Rng, Clock64]
 
 P = C.POINTER
 _SIGNATURES = {
@@ -131,6 +135,8 @@ _SIGNATURES = {
     "params_decode": (C.c_int, [P(Params), C.c_char_p, C.c_size_t]),
     "balance_init": (None, [P(Balance), P(Params)]),
     "balance_step": (C.c_uint8, [P(Balance), P(Params), P(ImuRaw), C.c_float, P(BalanceOut)]),
+    "clock64_start": (None, [P(Clock64), C.c_uint64, C.c_uint32]),
+    "clock64_extend": (C.c_uint64, [P(Clock64), C.c_uint32]),
     "core_abi_sizeof": (C.c_uint16, [C.c_uint8]),
 }
 
