@@ -42,6 +42,16 @@ static uint64_t register_span(unsigned first, unsigned last)
 	return ((~0ull) >> (63u - last)) & ~((1ull << first) - 1u);
 }
 
+/* The ADXL345's turn-on time at its BW_RATE, in AVR cycles: 1/ODR + 1.1 ms (datasheet rev
+ * E, note to the turn-on time: 11.1 ms at 100 Hz). Rate code 15 is 3200 Hz, each code below
+ * halves it. */
+static uint64_t accel_turn_on_cycles(const imu_i2c_t *imu)
+{
+	unsigned code = imu->accel.regs[ADXL_BW_RATE] & 0x0Fu;
+	uint64_t period_us = (1000000ull << (15u - code)) / 3200u;
+	return (period_us + 1100u) * (imu->avr->frequency / 1000000u);
+}
+
 static void chip_reset(imu_chip_t *chip, uint8_t addr, uint64_t read_only)
 {
 	memset(chip, 0, sizeof(*chip));
@@ -110,17 +120,22 @@ static void on_write(imu_i2c_t *imu, uint8_t address_byte, uint8_t data)
 		chip->pointer = data % IMU_I2C_REGISTERS;
 		return;
 	}
+	int waking = chip == &imu->accel && chip->pointer == ADXL_POWER_CTL &&
+			!(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) && (data & ADXL_MEASURE);
 	if (!(chip->read_only >> chip->pointer & 1u))
 		chip->regs[chip->pointer] = data;
+	if (waking)
+		imu->accel_data_cycle = imu->avr->cycle + accel_turn_on_cycles(imu);
 	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
 }
 
-/* A data register of a chip that does not measure (ADXL345 in standby, ITG3200 outside
- * FS_SEL = 3) reads 0: what the firmware reads after a power-on reset it did not notice. */
+/* A data register of a chip that does not measure (ADXL345 in standby or turning on,
+ * ITG3200 outside FS_SEL = 3) reads 0: what the firmware reads after a power-on reset. */
 static int reads_zero(const imu_i2c_t *imu, const imu_chip_t *chip, uint8_t reg)
 {
 	if (chip == &imu->accel)
-		return reg >= ADXL_DATAX0 && reg <= ADXL_DATAZ1 && !(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE);
+		return reg >= ADXL_DATAX0 && reg <= ADXL_DATAZ1 &&
+				(!(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) || imu->avr->cycle < imu->accel_data_cycle);
 	return reg >= ITG_GYRO_XOUT_H && reg <= ITG_GYRO_ZOUT_L &&
 			(chip->regs[ITG_DLPF_FS] & ITG_FS_SEL_MASK) != ITG_FS_SEL_MASK;
 }

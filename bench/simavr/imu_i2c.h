@@ -40,6 +40,7 @@ typedef struct imu_i2c {
 	imu_sample_t sample;       /* what the chips measure once configured */
 	avr_t *avr;
 	int reset_chips;           /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
+	uint64_t accel_data_cycle; /* the ADXL345's first data after leaving standby, in AVR cycles */
 } imu_i2c_t;
 
 /* Resets both chips to their power-on registers, holding sample; then answers on TWI 0 of
@@ -51,7 +52,8 @@ void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample);
 
 /* The chips' power-on state, as after a supply dip: registers back to their reset values.
  * Until the firmware configures them again, the ADXL345 stays in standby (its data
- * registers read 0) and the ITG3200 outside FS_SEL = 3 (the model's gyro data read 0). */
+ * registers read 0, also for its turn-on time of 1/ODR + 1.1 ms after it leaves standby)
+ * and the ITG3200 outside FS_SEL = 3 (the model's gyro data read 0). */
 void imu_i2c_power_on_reset(imu_i2c_t *imu, int chips);
 
 /* Schedules imu_i2c_power_on_reset(imu, chips) at AVR cycle `cycle` (one-shot). */

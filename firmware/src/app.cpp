@@ -26,6 +26,9 @@ extern "C" {
 #define EEPROM_PARAMS_ADDR 0
 #define HEARTBEAT_PERIOD_MS 1000UL
 #define HIL_RESYNC_REFUSALS 3 /* HIL samples refused for their stamp in a row: take the latest as reference */
+/* A reconfigured ADXL345 gives its first data 1/ODR + 1.1 ms later (datasheet: 11.1 ms at
+ * 100 Hz), so the step after a repair can still read 0: a chip is dead only after this many. */
+#define ACCEL_DEAD_STEPS 10
 #define STEP_QUIET_MAX_US 2000UL /* normal mode: no periodic telemetry this close before a step */
 
 static params_t params;
@@ -39,6 +42,8 @@ static uint16_t step_us;           /* duration of the last step's computation, f
 static uint16_t stack_free;
 static uint8_t imu_error;          /* normal mode: last I2C error, 0 = IMU present */
 static bool imu_verify_due;        /* normal mode: read the IMU's setup back before the next telemetry */
+static uint8_t accel_zero_steps;   /* normal mode: steps in a row whose accelerometer read 0 on every axis */
+static bool accel_dead_said;       /* ...ACCEL_DEAD_STEPS of them with the setup intact: said once */
 static clock64_t normal_clock;     /* normal mode's time stamps: micros() carried past its 71.6 min wrap */
 static bool hil_mode;
 static bool hil_have_prev;
@@ -269,6 +274,9 @@ static void imu_verify(void)
     imu_check(err);
     if (err == 0 && restored) {
         say(MAV_SEVERITY_WARNING, PSTR("IMU had reset (supply dip?): configured again"));
+    } else if (err == 0 && accel_zero_steps >= ACCEL_DEAD_STEPS && !accel_dead_said) {
+        say(MAV_SEVERITY_CRITICAL, PSTR("accelerometer reads 0 on all axes: motors off"));
+        accel_dead_said = true; /* no read-back per step for a dead chip: the 1 Hz one stays */
     }
 }
 
@@ -305,13 +313,16 @@ static void normal_step(uint32_t now_us)
         return;
     }
     if (imu_lost_setup(&raw)) {
+        accel_zero_steps = accel_zero_steps < 255 ? accel_zero_steps + 1 : 255;
         hal_motor_write(0, 0);
         out_flags = BALANCE_STATUS_IMU_RESET | BALANCE_STATUS_MOTORS_OFF;
-        imu_verify_due = true;           /* configured again right after this step */
+        imu_verify_due = imu_verify_due || !accel_dead_said; /* configured again right after this step */
         telemetry_raw_imu(stamp_us, &raw); /* what was read, for the record */
         hal_step_mark(HAL_MARK_DISCARD);
         return;
     }
+    accel_zero_steps = 0;
+    accel_dead_said = false;
     run_step(&raw, dt_s, 0, true);
     out_time_us = stamp_us;
     telemetry_raw_imu(stamp_us, &raw);

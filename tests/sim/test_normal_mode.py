@@ -60,8 +60,11 @@ def test_firmware_reads_the_emulated_imu_over_i2c(sim_firmware):
         messages = collect(mav, 1.1)     # past the second HEARTBEAT
     said = texts(before + messages)
     assert not any("IMU absent" in t for t in said), f"the driver did not find the emulated IMU: {said}"
-    raw = [m for m in messages if m.get_type() == "RAW_IMU"]
-    read = {(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro) for m in raw}
+    raw = [(m.xacc, m.yacc, m.zacc, m.xgyro, m.ygyro, m.zgyro) for m in messages if m.get_type() == "RAW_IMU"]
+    # the ADXL345's turn-on time (11.1 ms at 100 Hz) leaves the first steps' accelerometer at 0
+    turning_on = next(i for i, r in enumerate(raw) if r[:3] != (0, 0, 0))
+    assert turning_on <= 2, f"the accelerometer read 0 for {turning_on} steps after boot"
+    read = set(raw[turning_on:])
     assert read == {sample}, f"RAW_IMU {read} is not the emulated sample {sample} (byte order or register map)"
     hb = next(m for m in messages if m.get_type() == "HEARTBEAT")
     assert hb.system_status == mav.dialect.MAV_STATE_ACTIVE, f"HEARTBEAT status {hb.system_status} with an IMU"
@@ -115,12 +118,14 @@ def readings_after_reset(elf, chip: str) -> tuple[list, list[str]]:
 def test_a_supply_dip_of_the_imu_is_repaired_at_the_next_step(sim_firmware):
     """Both chips back at their power-on registers: the ADXL345 in standby reads 0 on every
     axis, which the firmware takes for a lost setup: motors off for that step, the chips
-    configured again before the next one."""
+    configured again before the next one, which may still read 0 (the ADXL345's 11.1 ms
+    turn-on time) without being taken for a dead chip."""
     readings, said = readings_after_reset(sim_firmware, "both")
     zero = [t for t, accel, _ in readings if accel == (0, 0, 0)]
     assert zero and zero[0] >= RESET_US, f"no zero reading after the reset at {RESET_US} us: {readings[:15]}"
-    assert len(zero) == 1, f"{len(zero)} zero readings after the dip ({zero}): the setup was not restored at once"
-    later = {(accel, gyro) for t, accel, gyro in readings if t > zero[0]}
+    assert len(zero) <= 2, f"{len(zero)} zero readings after the dip ({zero}): the setup was not restored at once"
+    assert not any("accelerometer reads 0" in t for t in said), f"the repaired chip was called dead: {said}"
+    later = {(accel, gyro) for t, accel, gyro in readings if t > zero[-1]}
     assert later == {(SAMPLE[:3], SAMPLE[3:])}, f"after the repair the firmware read {later}, not {SAMPLE}"
     assert any("IMU had reset" in t for t in said), f"the repair was not reported: {said}"
 
@@ -159,3 +164,19 @@ def test_storage_commands_wait_until_the_robot_lies_down(sim_firmware, tmp_path,
     saved = eeprom.read_bytes() != b"\xff" * len(eeprom.read_bytes())
     assert saved != armed, f"EEPROM {'written' if saved else 'blank'} after the save was answered {result}"
     assert any("storage refused" in t for t in said) == armed, f"STATUSTEXT after the save: {said}"
+
+
+def test_a_dead_accelerometer_is_reported_once_and_keeps_the_motors_off(sim_firmware):
+    """Every reading 0 on all three axes with the chips' setup intact: not a supply dip (the
+    read-back finds nothing to repair) but a dead chip; said once, motors never driven."""
+    link, mav, before = boot_with_imu(sim_firmware, (0, 0, 0, 5, 6, 7))
+    with link:
+        messages = collect(mav, 2.5)
+        stats = link.harness.stats()
+    said = texts(before + messages)
+    dead = [t for t in said if "accelerometer reads 0" in t]
+    assert len(dead) == 1, f"the dead accelerometer was reported {len(dead)} times: {said}"
+    assert not any("IMU had reset" in t for t in said), f"an intact setup was 'repaired': {said}"
+    armed = [m for m in messages if m.get_type() == "HEARTBEAT" and m.base_mode & mav.dialect.MAV_MODE_FLAG_SAFETY_ARMED]
+    assert not armed, f"HEARTBEAT says armed with a dead accelerometer: {armed[0]}"
+    assert stats["motor_duty_max"] == 0, f"motor pins driven with a dead accelerometer: {stats}"
