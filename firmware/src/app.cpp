@@ -281,7 +281,8 @@ static void imu_verify(void)
 }
 
 /* An ADXL345 reads exactly 0 on all axes only in standby, where a supply dip leaves it
- * (in free fall its noise still moves the counts): its setup, and the gyro's, is gone. */
+ * (with the gyro's setup gone too), while it turns on, or dead; in free fall its noise
+ * still moves the counts. */
 static bool imu_lost_setup(const imu_raw_t *raw)
 {
     return raw->ax == 0 && raw->ay == 0 && raw->az == 0;
