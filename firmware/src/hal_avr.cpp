@@ -122,29 +122,44 @@ static uint8_t i2c_read_regs(uint8_t addr, uint8_t reg, uint8_t *buf, uint8_t n)
     return 0;
 }
 
-static uint8_t gyro_begin(void)
+/* The chips' setup, one register value a row: written by hal_imu_begin (in this order: the
+ * ADXL345 starts measuring with POWER_CTL, last) and read back by hal_imu_verify. */
+typedef struct {
+    uint8_t addr, reg, value;
+} imu_setting_t;
+
+static const imu_setting_t IMU_SETUP[] PROGMEM = {
+    { BOARD_I2C_ITG3200, ITG_PWR_MGM, ITG_CLK_PLL_X },
+    { BOARD_I2C_ITG3200, ITG_SMPLRT_DIV, 9 },                          /* 1 kHz / 10 = 100 Hz */
+    { BOARD_I2C_ITG3200, ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ },
+    { BOARD_I2C_ADXL345, ADXL_BW_RATE, ADXL_RATE_100HZ },
+    { BOARD_I2C_ADXL345, ADXL_DATA_FORMAT, ADXL_FULL_RES_16G },
+    { BOARD_I2C_ADXL345, ADXL_POWER_CTL, ADXL_MEASURE },
+};
+#define IMU_SETUP_ROWS (sizeof(IMU_SETUP) / sizeof(IMU_SETUP[0]))
+
+static imu_setting_t imu_setting(uint8_t row)
 {
-    uint8_t id = 0;
-    uint8_t err = i2c_read_regs(BOARD_I2C_ITG3200, ITG_WHO_AM_I, &id, 1);
-    if (err == 0 && (id & 0x7E) != (BOARD_I2C_ITG3200 & 0x7E)) {
-        err = I2C_ERR_WRONG_ID;
-    }
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ITG3200, ITG_PWR_MGM, ITG_CLK_PLL_X);
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ITG3200, ITG_SMPLRT_DIV, 9); /* 1 kHz / 10 = 100 Hz */
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ITG3200, ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ);
-    return err;
+    imu_setting_t setting;
+    memcpy_P(&setting, &IMU_SETUP[row], sizeof(setting));
+    return setting;
 }
 
-static uint8_t accel_begin(void)
+/* Checks the identity register of the chip at addr ((value & id_mask) == id), then writes
+ * its rows of IMU_SETUP; 0, or the first error. */
+static uint8_t chip_begin(uint8_t addr, uint8_t id_reg, uint8_t id_mask, uint8_t id)
 {
-    uint8_t id = 0;
-    uint8_t err = i2c_read_regs(BOARD_I2C_ADXL345, ADXL_DEVID, &id, 1);
-    if (err == 0 && id != ADXL_DEVID_VALUE) {
+    uint8_t value = 0;
+    uint8_t err = i2c_read_regs(addr, id_reg, &value, 1);
+    if (err == 0 && (value & id_mask) != id) {
         err = I2C_ERR_WRONG_ID;
     }
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ADXL345, ADXL_BW_RATE, ADXL_RATE_100HZ);
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ADXL345, ADXL_DATA_FORMAT, ADXL_FULL_RES_16G);
-    if (err == 0) err = i2c_write_reg(BOARD_I2C_ADXL345, ADXL_POWER_CTL, ADXL_MEASURE);
+    for (uint8_t row = 0; err == 0 && row < IMU_SETUP_ROWS; row++) {
+        imu_setting_t setting = imu_setting(row);
+        if (setting.addr == addr) {
+            err = i2c_write_reg(addr, setting.reg, setting.value);
+        }
+    }
     return err;
 }
 
@@ -153,17 +168,8 @@ uint8_t hal_imu_begin(void)
     if (backend == HAL_BACKEND_HIL) {
         return 0;
     }
-    uint8_t err = gyro_begin();
-    return err != 0 ? err : accel_begin();
-}
-
-/* 0 with *intact saying whether `reg` of the chip at addr still holds `expected`. */
-static uint8_t i2c_reg_is(uint8_t addr, uint8_t reg, uint8_t expected, bool *intact)
-{
-    uint8_t value = 0;
-    uint8_t err = i2c_read_regs(addr, reg, &value, 1);
-    *intact = *intact && err == 0 && value == expected;
-    return err;
+    uint8_t err = chip_begin(BOARD_I2C_ITG3200, ITG_WHO_AM_I, 0x7E, BOARD_I2C_ITG3200 & 0x7E);
+    return err != 0 ? err : chip_begin(BOARD_I2C_ADXL345, ADXL_DEVID, 0xFF, ADXL_DEVID_VALUE);
 }
 
 uint8_t hal_imu_verify(bool *restored)
@@ -173,12 +179,17 @@ uint8_t hal_imu_verify(bool *restored)
         return 0;
     }
     bool intact = true;
-    uint8_t err = i2c_reg_is(BOARD_I2C_ITG3200, ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ, &intact);
-    if (err == 0) err = i2c_reg_is(BOARD_I2C_ITG3200, ITG_PWR_MGM, ITG_CLK_PLL_X, &intact);
-    if (err == 0) err = i2c_reg_is(BOARD_I2C_ADXL345, ADXL_POWER_CTL, ADXL_MEASURE, &intact);
-    if (err == 0) err = i2c_reg_is(BOARD_I2C_ADXL345, ADXL_DATA_FORMAT, ADXL_FULL_RES_16G, &intact);
-    if (err != 0 || intact) {
-        return err;
+    for (uint8_t row = 0; intact && row < IMU_SETUP_ROWS; row++) {
+        imu_setting_t setting = imu_setting(row);
+        uint8_t value = 0;
+        uint8_t err = i2c_read_regs(setting.addr, setting.reg, &value, 1);
+        if (err != 0) {
+            return err;
+        }
+        intact = value == setting.value;
+    }
+    if (intact) {
+        return 0;
     }
     *restored = true;
     return hal_imu_begin();
