@@ -44,14 +44,13 @@ static uint8_t imu_error;          /* normal mode: last I2C error, 0 = IMU prese
 static bool imu_verify_due;        /* normal mode: read the IMU's setup back before the next telemetry */
 static uint8_t accel_zero_steps;   /* normal mode: steps in a row whose accelerometer read 0 on every axis */
 static bool accel_dead_said;       /* ...ACCEL_DEAD_STEPS of them with the setup intact: said once */
-static clock64_t normal_clock;     /* normal mode's time stamps: micros() carried past its 71.6 min wrap */
+static clock64_t normal_clock;     /* normal mode: the last step's micros() and its stamp, carried past the 71.6 min wrap */
 static bool hil_mode;
 static bool hil_have_prev;
 static bool hil_link_lost;
 static uint8_t hil_refused_stamps;    /* samples refused for their stamp (BAD_DT) in a row */
 static uint32_t hil_last_sample_ms;
 static uint32_t next_step_us;
-static uint32_t last_step_us;
 static uint32_t next_heartbeat_ms;
 static uint64_t hil_next_heartbeat_us; /* HIL mode: sample time of the next HEARTBEAT */
 static uint32_t next_state_ms;
@@ -231,8 +230,8 @@ static void hil_leave(void)
     hil_mode = false;
     out_flags = BALANCE_STATUS_MOTORS_OFF;
     next_step_us = hal_time_us();
-    last_step_us = next_step_us; /* the first normal step's dt is not the whole HIL session */
-    /* micros() may have wrapped unseen during HIL: the stamps go on from millis() (49 days) */
+    /* the first normal step's dt is not the whole HIL session; micros() may have wrapped
+     * unseen during HIL, so the stamps go on from millis() (49 days) */
     clock64_start(&normal_clock, (uint64_t)hal_time_ms() * 1000u, next_step_us);
     imu_verify_due = true;       /* the IMU may have lost power while the link drove the steps */
     say(MAV_SEVERITY_INFO, PSTR("normal mode: IMU on I2C"));
@@ -300,8 +299,7 @@ static float normal_dt_s(uint32_t elapsed_us)
 
 static void normal_step(uint32_t now_us)
 {
-    float dt_s = normal_dt_s(now_us - last_step_us);
-    last_step_us = now_us;
+    float dt_s = normal_dt_s(now_us - normal_clock.last_us); /* last_us: the previous step's */
     uint64_t stamp_us = clock64_extend(&normal_clock, now_us);
     hal_step_mark(HAL_MARK_OPEN);
     imu_raw_t raw;
@@ -514,9 +512,8 @@ void app_setup(void)
     next_heartbeat_ms = now_ms + HEARTBEAT_PERIOD_MS;
     next_state_ms = now_ms;
     next_attitude_ms = now_ms;
-    last_step_us = hal_time_us();
-    next_step_us = last_step_us;
-    clock64_start(&normal_clock, last_step_us, last_step_us);
+    next_step_us = hal_time_us();
+    clock64_start(&normal_clock, next_step_us, next_step_us);
 }
 
 void app_loop(void)
