@@ -174,8 +174,7 @@ class Multibody:
 
     def _add_body(self, position, rotation, velocity, omega_world, mass_kg, inertia) -> int:
         ii = self.exu.itemInterface
-        from exudyn.rigidBodyUtilities import (  # noqa: PLC0415
-            AngularVelocity2EulerParameters_t, RotationMatrix2EulerParameters)
+        from exudyn.rigidBodyUtilities import AngularVelocity2EulerParameters_t, RotationMatrix2EulerParameters  # noqa: PLC0415
         ep = RotationMatrix2EulerParameters(rotation)
         ep_t = AngularVelocity2EulerParameters_t(omega_world, ep)
         node = self.mbs.AddNode(ii.NodeRigidBodyEP(
@@ -186,7 +185,7 @@ class Multibody:
         self.mbs.AddLoad(ii.LoadMassProportional(markerNumber=mass_marker, loadVector=list(gravity_vector_m_s2(self.slope_rad))))
         return body
 
-    def _add_wheel(self, pose: "_InitialPose", side: int) -> int:
+    def _add_wheel(self, pose: _InitialPose, side: int) -> int:
         return self._add_body(pose.wheel_position(side), pose.rotation, pose.wheel_velocity(side),
                               pose.wheel_omega(side), self.robot.wheel_mass_kg, self._wheel_inertia())
 

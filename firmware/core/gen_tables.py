@@ -30,7 +30,6 @@ function against math.atan2 to 2e-7 rad within +-pi/2).  numpy is needed only fo
 from __future__ import annotations
 
 import math
-import struct
 from statistics import NormalDist
 
 HALF_SIZE = 128

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench.mav import Mav
+from bench.mavlink.mav import Mav
 
 pytestmark = pytest.mark.hardware
 

@@ -28,7 +28,7 @@ def _pwm(truth: plant.TruthState) -> tuple[float, float]:
     return clamp(drive - steer), clamp(drive + steer)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _trajectory(internal_step_s: float | None, reseat: bool = True) -> tuple[np.ndarray, np.ndarray]:
     p = plant.Plant(plant.load_robot("seed"), seed=0, internal_step_s=internal_step_s,
                     imu_noise_scale=0.0, imu_bias_scale=0.0, reseat_at_input_jumps=reseat)

@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import plant
 from plant_helpers import run
+
+import plant
 
 PWM_SEQUENCE = [(40 * ((k // 7) % 3 - 1), 30 * ((k // 5) % 3 - 1)) for k in range(60)]
 

@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from plant_helpers import linear_pendulum_matrices, run
 
 import plant
-from plant_helpers import linear_pendulum_matrices, run
 
 
 def test_impulse_sets_the_velocities_of_the_impulse_momentum_equations(seed_robot):

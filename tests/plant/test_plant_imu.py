@@ -7,9 +7,9 @@ import math
 
 import numpy as np
 import pytest
+from plant_helpers import quiet, run
 
 import plant
-from plant_helpers import quiet, run
 
 G_M_S2 = 9.81
 STANDARD_GRAVITY_M_S2 = 9.80665

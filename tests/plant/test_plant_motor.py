@@ -6,9 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from plant_helpers import run
 
 import plant
-from plant_helpers import run
 
 
 def _frictionless(robot: plant.Robot) -> plant.Robot:

@@ -6,9 +6,9 @@ import dataclasses
 
 import numpy as np
 import pytest
+from plant_helpers import GRAVITY_M_S2, fitted_growth_rate, unstable_eigenvalue
 
 import plant
-from plant_helpers import GRAVITY_M_S2, fitted_growth_rate, unstable_eigenvalue
 
 START_PITCH_RAD = 1e-4
 

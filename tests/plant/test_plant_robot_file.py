@@ -6,9 +6,9 @@ import subprocess
 import sys
 
 import pytest
+from plant_helpers import REPO_ROOT
 
 import plant
-from plant_helpers import REPO_ROOT
 
 
 def test_shipped_robots_are_listed():

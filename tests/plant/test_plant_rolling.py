@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 import pytest
+from plant_helpers import run
 
 import plant
-from plant_helpers import run
 
 GEOMETRY_TOLERANCE_M = 1e-5  # the non-holonomic constraints hold at velocity level, to Newton tolerance
 TRAVEL_RELATIVE_TOLERANCE = 1e-4

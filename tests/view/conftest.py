@@ -13,7 +13,7 @@ def ride_recording(tmp_path_factory, bench_target, firmware) -> tuple[Path, int]
     """A 2 s ride of the default scenario recorded to a tlog: (path, steps)."""
     if not bench_target.is_sim:
         pytest.skip("the viewer tests ride the simavr target")
-    from bench.ride import RideSpec, run_ride
+    from bench.hil.ride import RideSpec, run_ride
 
     record = tmp_path_factory.mktemp("view-ride") / "ride.tlog"
     ride = run_ride(RideSpec(firmware=firmware, duration_s=RIDE_DURATION_S, record=record))

@@ -5,31 +5,30 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pytest
-
-from bench.replay_view import replay_frames_unpaced
-from bench.tlog import TlogReader, TlogWriter
-from bench.viewer import ViewerOutput, ViewerSession
 from rrd_rows import temporal_columns
+
+from bench.mavlink.tlog import TlogReader, TlogWriter
+from bench.view.replay import replay_frames_unpaced
+from bench.view.viewer import Viewer, ViewerOutput
 
 
 def _rrd_one_at_a_time(tlog: Path, rrd: Path) -> Path:
-    session = ViewerSession(ViewerOutput("rrd", rrd_path=rrd), name="rows")
+    viewer = Viewer(ViewerOutput("rrd", rrd_path=rrd), name="rows")
     try:
         frames = [frame for _, _, frame in TlogReader(tlog).frames()]
         for at in range(0, len(frames), 500):
-            session.logger.log_frames(frames[at:at + 500])
+            viewer.logger.log_frames(frames[at:at + 500])
     finally:
-        session.close()
+        viewer.close()
     return rrd
 
 
 def _rrd_by_columns(tlog: Path, rrd: Path) -> Path:
-    session = ViewerSession(ViewerOutput("rrd", rrd_path=rrd), name="columns")
+    viewer = Viewer(ViewerOutput("rrd", rrd_path=rrd), name="columns")
     try:
-        replay_frames_unpaced(session.logger, TlogReader(tlog))
+        replay_frames_unpaced(viewer.logger, TlogReader(tlog))
     finally:
-        session.close()
+        viewer.close()
     return rrd
 
 

@@ -4,10 +4,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from rrd_rows import row_counts
 
 from bench.cli import main
-from bench.tlog import TlogReader
-from rrd_rows import row_counts
+from bench.mavlink.tlog import TlogReader
 
 
 def _records(tlog: Path):

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
+from rrd_rows import row_counts, scalars_by_step, temporal_columns
 
 from bench.cli import main
-from bench.tlog import TlogReader
-from rrd_rows import row_counts, scalars_by_step, temporal_columns
+from bench.mavlink.tlog import TlogReader
 
 BENCH = [sys.executable, "-m", "bench.cli"]
 PER_STEP_ENTITIES = [

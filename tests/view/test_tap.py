@@ -5,10 +5,10 @@ import threading
 from pathlib import Path
 
 import rerun as rr
+from rrd_rows import scalars_by_step, temporal_columns
 
 import protocol
-from bench.viewer import RerunLogger, RerunTap
-from rrd_rows import scalars_by_step, temporal_columns
+from bench.view.viewer import RerunLogger, RerunTap
 
 CAPACITY_FRAMES = 16
 OFFERED_FRAMES = 1000

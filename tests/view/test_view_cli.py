@@ -11,9 +11,9 @@ import urllib.request
 
 import pytest
 from pymavlink import mavutil
-
-from bench.tlog import TlogReader
 from rrd_rows import temporal_columns
+
+from bench.mavlink.tlog import TlogReader
 
 BENCH = [sys.executable, "-m", "bench.cli"]
 VIEW_DURATION_S = 2.0

@@ -1,0 +1,56 @@
+"""The `bench` command line: one module per subcommand, each with add_parser(sub) and its cmd_ function.
+
+    bench ride [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--robot NAME|FILE]
+               [--scenario NAME|FILE] [--duration S] [--set NAME=VALUE]... [--seed N]
+               [--record FILE.tlog] [--json]
+        the firmware balances the simulated robot in lockstep; a summary (or one JSON object).
+        With --view, --serve or --rrd OUT.rrd the ride is also shown in rerun (the same tlog).
+    bench boot [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--json]
+        open the link, wait for the firmware's HEARTBEAT, read its parameters, print both.
+    bench view [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--record FILE.tlog]
+               [--view | --serve | --rrd OUT.rrd] [--duration S] [--web-port N] [--grpc-port N]
+        live telemetry into rerun, every frame recorded to a tlog, until Ctrl-C or --duration.
+    bench replay FILE.tlog [--view | --serve | --rrd OUT.rrd] [--speed X] [--web-port N] [--grpc-port N]
+        a recording into rerun (--speed 1 its own pace, 0 as fast as possible: --rrd's default).
+    bench replay FILE.tlog --into sim|DEVICE [--firmware ELF] [--json] [--tolerance T] [--set NAME=VALUE]...
+        the recording's sensor samples into the firmware, its outputs compared (bench.hil.replay).
+    bench perf [--suite] [--json] ...
+        the benchmarks (bench.tools.perf).
+
+Errors the user can act on are one line on stderr and exit status 2; no traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from bench.cli import boot, perf, replay, ride, view
+from bench.cli.common import EXIT_ERROR, _Parser
+from bench.errors import BenchError
+
+SUBCOMMANDS = (ride, boot, view, replay, perf)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the `bench` command."""
+    parser = _Parser(prog="bench", description="balancebot HIL bench")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for module in SUBCOMMANDS:
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `bench` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except BenchError as exc:
+        print(f"bench: {exc}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("bench: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:  # stdout closed early (| head): not an error of the bench
+        sys.stderr.close()
+        return 0

@@ -1,0 +1,165 @@
+"""`bench replay FILE.tlog`: a recording into rerun, or with --into into the firmware, its outputs compared."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import asdict
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from bench.cli.common import OptionError, add_viewer_options, check_outputs, output_from_args, parse_set, wants_viewer
+from bench.cli.options import baud as _baud
+from bench.cli.options import number as _number
+from bench.hil.replay import ReplayError, ReplayReport, replay_into
+from bench.link import DEFAULT_BAUD
+from bench.mavlink.tlog import TlogReader
+
+if TYPE_CHECKING:
+    from bench.view.viewer import ViewerOutput
+
+
+EXIT_DIVERGED = 1   # bench replay --into: the firmware's outputs differ from the recording's
+MIN_SPEED = 1e-3    # slower than this a replay of a 10 s ride would take more than 2 hours
+
+
+def _speed(text: str) -> float:
+    speed = _number(text)
+    if speed is None or not (math.isfinite(speed) and (speed == 0 or speed >= MIN_SPEED)):
+        raise argparse.ArgumentTypeError(f"--speed {text!r}: expected 0 (as fast as possible) or a number "
+                                         f">= {MIN_SPEED:g}")
+    return speed
+
+
+_INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"),
+              ("--baud", "baud"))
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """`bench replay`: into the firmware with --into (bench.hil.replay), else into rerun."""
+    if args.into:
+        if wants_viewer(args) or args.speed is not None:
+            raise OptionError("bench replay: --into replays into the firmware, --view/--serve/--rrd/--speed "
+                              "into rerun: give one or the other")
+        return cmd_replay_into(args)
+    given = [option for option, dest in _INTO_ONLY if getattr(args, dest) not in (None, False)]
+    if given:
+        raise OptionError(f"bench replay: {', '.join(given)} {'apply' if len(given) > 1 else 'applies'} only with "
+                          f"--into sim|DEVICE (a replay into the firmware); without --into the recording goes into rerun")
+    check_outputs(args, None)
+    return cmd_replay_view(args)
+
+
+def _print_report(report: ReplayReport) -> None:
+    verdict = "identical" if report.passed and report.tolerance == 0 else (
+        "within tolerance" if report.passed else "DIVERGED")
+    print(f"{report.recording}: {report.steps} {report.source} samples replayed, {report.compared} compared: "
+          f"{verdict} (tolerance {report.tolerance:g})")
+    if report.first_divergence:
+        first = report.first_divergence
+        changes = ", ".join(f"{k} {_shown(v['recorded'])} -> {_shown(v['replayed'])}" for k, v in first["fields"].items())
+        print(f"  first divergence at step {first['step']} (t = {first['time_s']:.2f} s): {changes}")
+    for name, d in report.fields.items():
+        if d["max_abs"] > 0 or d["nonfinite"]:
+            nonfinite = f", non-finite on one side at {d['nonfinite']} steps" if d["nonfinite"] else ""
+            print(f"  {name:<12} max |diff| {d['max_abs']:.6g}, rms {d['rms']:.6g}{nonfinite}")
+
+
+def _shown(value: float | str) -> str:
+    return value if isinstance(value, str) else f"{value:.6g}"
+
+
+def cmd_replay_into(args) -> int:
+    """`bench replay FILE --into TARGET`: 0 when within tolerance, 1 when the firmware diverged."""
+    path = Path(args.file)
+    if not path.is_file():
+        raise ReplayError(f"recording {path} not found")
+    overrides = dict(args.set or [])
+    tolerance = args.tolerance if args.tolerance is not None else 0.0
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ReplayError(f"--tolerance {tolerance}: give a non-negative number")
+    report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD,
+                         firmware=Path(args.firmware) if args.firmware else None,
+                         overrides=overrides, tolerance=tolerance)
+    if report.damage:
+        print(f"bench: {path}: replayed up to the {report.damage}", file=sys.stderr)
+    if args.json:
+        print(json.dumps(asdict(report), allow_nan=False))
+    else:
+        _print_report(report)
+    return 0 if report.passed else EXIT_DIVERGED
+
+
+def _byte_progress(size_bytes: int) -> Callable[[int], None] | None:
+    if not sys.stderr.isatty() or size_bytes == 0:
+        return None
+
+    def show(offset: int) -> None:
+        width = 40
+        filled = width * offset // size_bytes
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {offset * 100 // size_bytes:3d} %")
+        sys.stderr.flush()
+    return show
+
+
+def _replay_speed(args: argparse.Namespace, output: ViewerOutput) -> float:
+    if args.speed is not None:
+        return args.speed
+    return 0.0 if output.mode == "rrd" else 1.0
+
+
+def cmd_replay_view(args: argparse.Namespace) -> int:
+    """A tlog into rerun; damage is a warning (exit 0), a file that is no tlog an error."""
+    from bench.view.replay import open_recording, replay_frames_unpaced, replay_records
+    from bench.view.viewer import Viewer  # rerun takes most of a second to import
+
+    path = Path(args.file)
+    reader, rest, first = open_recording(path)
+    output = output_from_args(args)
+    viewer = Viewer(output, name=path.stem)
+    started = time.monotonic()
+    progress = _byte_progress(reader.size)
+    speed = _replay_speed(args, output)
+    try:
+        if speed <= 0:
+            count = replay_frames_unpaced(viewer.logger, reader, progress)
+        else:
+            count = replay_records(viewer.logger, first, rest, speed, progress)
+    finally:
+        viewer.close()
+    if progress is not None:
+        progress(reader.size if reader.damage is None else reader.damage.offset)
+        sys.stderr.write("\n")
+    _report_replay(path, count, time.monotonic() - started, output, reader)
+    viewer.serve_until_interrupted()
+    return 0
+
+
+def _report_replay(path: Path, count: int, wall_s: float, output: ViewerOutput, reader: TlogReader) -> None:
+    where = f" into {output.rrd_path}" if output.mode == "rrd" else ""
+    rate = f", {count / wall_s:.0f} records/s" if wall_s > 0 else ""
+    print(f"replayed {count} records of {path}{where} in {wall_s:.2f} s{rate}")
+    if reader.damage is not None:
+        print(f"bench: warning: {path}: replayed up to the {reader.damage}; the rest of the file is not shown",
+              file=sys.stderr)
+
+
+def add_parser(sub) -> None:
+    """The `bench replay` subcommand."""
+    replay = sub.add_parser("replay", help="a recording into rerun, or (--into) into the firmware with a diff")
+    replay.add_argument("file", metavar="FILE.tlog", help="the recording")
+    replay.add_argument("--into", metavar="sim|DEVICE", help="replay the sensor samples into this firmware target")
+    replay.add_argument("--firmware", help="AVR ELF to run with --into sim (default: build the checkout's firmware)")
+    replay.add_argument("--baud", type=_baud, help=f"with --into: UART baud rate (default: {DEFAULT_BAUD})")
+    replay.add_argument("--json", action="store_true", help="with --into: print exactly one JSON object")
+    replay.add_argument("--tolerance", type=float, help="with --into: largest difference that still passes")
+    replay.add_argument("--set", action="append", type=parse_set, metavar="NAME=VALUE",
+                        help="with --into: parameter instead of the recording's (repeatable)")
+    add_viewer_options(replay)
+    replay.add_argument("--speed", type=_speed, metavar="X",
+                        help="into rerun at X times the recorded pace, 0 as fast as possible "
+                             "(default: 1, with --rrd 0)")
+    replay.set_defaults(func=cmd_replay)

@@ -1,0 +1,144 @@
+"""`bench ride`: a lockstep ride of the firmware against the plant, recorded, optionally viewed."""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from bench.cli.common import (
+    add_target_options,
+    add_viewer_options,
+    check_outputs,
+    output_from_args,
+    parse_set,
+    wants_viewer,
+)
+from bench.cli.options import duration as _duration
+from bench.cli.options import seed as _seed
+from bench.cli.options import spin_us as _spin_us
+from bench.hil.ride import RideSpec, run_ride
+from bench.hil.runner import WARMUP_S
+from bench.hil.scenario import load_scenario
+from bench.link.faults import LinkFaults
+
+
+def _parse_fault(text: str) -> tuple[str, str]:
+    name, sep, value = text.partition("=")
+    if not sep or not name or not value:
+        raise argparse.ArgumentTypeError(f"--fault {text!r}: expected NAME=VALUE, e.g. --fault flipped=0.01")
+    return name.strip(), value.strip()
+
+
+def _link_faults(args: argparse.Namespace):
+    """The --fault options as LinkFaults over the scenario's own, or None without any."""
+    if not args.fault:
+        return None
+    base = load_scenario(args.scenario).link_faults
+    values = {f: getattr(base, f) for f in LinkFaults.__dataclass_fields__} if base else {}
+    values.update(dict(args.fault))
+    return LinkFaults.from_mapping(values, "--fault")
+
+
+def _default_record(args: argparse.Namespace) -> Path:
+    stem = f"{Path(args.scenario).stem}-{Path(args.robot).stem}-seed{args.seed}"
+    return Path("rides") / f"{stem}.tlog"
+
+
+def _progress_bar(done: int, total: int) -> None:
+    if done == total or done % 25 == 0:
+        width = 40
+        filled = width * done // total
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} steps")
+        if done == total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def cmd_ride(args: argparse.Namespace) -> int:
+    """A lockstep ride of the firmware against the plant; falls are results, not errors."""
+    record = Path(args.record) if args.record else _default_record(args)
+    check_outputs(args, record)
+    record.parent.mkdir(parents=True, exist_ok=True)
+    view = _ride_view(args, record)
+    spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
+                    robot=args.robot, scenario=args.scenario, duration_s=args.duration,
+                    overrides=dict(args.set or []), seed=args.seed, record=record, link_faults=_link_faults(args),
+                    spin_s=args.spin_us * 1e-6,
+                    taps=(view.tap,) if view is not None else ())
+    progress = _progress_bar if sys.stderr.isatty() and not args.json else None
+    with view or contextlib.nullcontext():
+        summary = run_ride(spec, progress).summary
+    if args.json:
+        print(json.dumps(dataclasses.asdict(summary)))
+    else:
+        _print_ride(summary, args)
+    if view is not None:
+        view.viewer.serve_until_interrupted()
+    return 0
+
+
+def _ride_view(args: argparse.Namespace, record: Path):
+    """With --view/--serve/--rrd, rerun fed by a tap on the ride's frames (never blocking the loop); else None."""
+    if not wants_viewer(args):
+        return None
+    from bench.view.viewer import RideView  # rerun takes most of a second to import
+
+    return RideView(output_from_args(args), record.stem)
+
+
+def _fmt(value, unit: str = "", digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}{unit}"
+
+
+def _print_ride(s, args: argparse.Namespace) -> None:
+    outcome = "balanced" if s.balanced else f"FELL at {s.fell_at_s:.2f} s"
+    print(f"{args.scenario} on {args.robot}, FILTER {s.filter}: {outcome} over {s.sim_time_s:.2f} s "
+          f"({s.steps} steps, {s.realtime_factor:.1f}x real time)")
+    print(f"  max |pitch| {_fmt(s.max_abs_pitch_deg, ' deg')}, settle {_fmt(s.settle_time_s, ' s')}, "
+          f"drift {s.final_x_m:+.2f} m, max speed {s.max_abs_speed_m_s:.2f} m/s")
+    after = " (after the filter's first 3 s)" if s.sim_time_s > WARMUP_S else ""
+    print(f"  pitch error rms: estimate {_fmt(s.est_rms_deg, ' deg')}, accelerometer {_fmt(s.accel_rms_deg, ' deg')}"
+          f"{after}")
+    if s.max_step_cycles is not None:
+        print(f"  worst firmware step {s.max_step_cycles} cycles")
+    _print_link(s.link or {})
+    print(f"  recording: {s.record}")
+
+
+def _print_link(link: dict) -> None:
+    """The link's trouble during a ride, if it had any: injected faults, bad frames, resends, failsafes."""
+    for direction, count in (link.get("injected") or {}).items():
+        if count:
+            done = ", ".join(f"{count.get(k, 0)} {k}" for k in ("lost", "flipped", "doubled", "stalls") if count.get(k))
+            print(f"  link faults injected {direction.replace('_', ' ')}: {done or 'none'} of {count.get('bytes', 0)} bytes")
+    if link.get("bad_frames") or link.get("resends"):
+        print(f"  link: {link['bad_frames']} frames failed their CRC, {link['resends']} samples sent again")
+    for event in link.get("failsafes", []):
+        print(f"  FAILSAFE at step {event['step']} (t = {event['time_s']:.2f} s): {event['reason']}")
+
+
+def add_parser(sub) -> None:
+    """The `bench ride` subcommand."""
+    ride = sub.add_parser("ride", help="the firmware balances the simulated robot, in lockstep")
+    add_target_options(ride)
+    ride.add_argument("--robot", default="seed", help="robot name (plant/robots) or TOML file (default: seed)")
+    ride.add_argument("--scenario", default="default",
+                      help="scenario name (bench/hil/scenarios) or TOML file (default: default)")
+    ride.add_argument("--duration", type=_duration, help="simulated seconds (default: the scenario's, else 10)")
+    ride.add_argument("--set", action="append", type=parse_set, metavar="NAME=VALUE",
+                      help="firmware parameter for this ride (repeatable; wins over the scenario's)")
+    ride.add_argument("--seed", type=_seed, default=1, help="seed of the plant's noise (default: 1)")
+    ride.add_argument("--fault", action="append", type=_parse_fault, metavar="NAME=VALUE",
+                      help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
+                           "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
+    ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
+    ride.add_argument("--spin-us", type=_spin_us, default=500.0,
+                      help="poll the link this many microseconds before sleeping on it, and in simavr the harness "
+                           "its pty as long for the next sample (default 500; 0 when the cores are shared with "
+                           "other jobs)")
+    ride.add_argument("--json", action="store_true", help="print exactly one JSON object")
+    add_viewer_options(ride, ports=False)
+    ride.set_defaults(func=cmd_ride)

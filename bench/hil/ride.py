@@ -1,0 +1,122 @@
+"""One simulated ride, end to end: robot and scenario in, recording and summary out.
+
+Used by `bench ride` and by the pytest plugin's `hil` fixture, so the command line and
+the regression suite drive the firmware through exactly the same code.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bench.hil.runner import FAULTY_REPLY_TIMEOUT_S, LockstepRunner, Recorder, RideError, RideSummary, summarize
+from bench.hil.scenario import Scenario, load_scenario
+from bench.link import DEFAULT_BAUD, LinkError
+from bench.link.faults import FaultyLink, LinkFaults
+from bench.mavlink.mav import Mav
+from bench.sim import SimLink
+from bench.target import open_target
+
+DEFAULT_DURATION_S = 10.0
+# A ride polls the link for up to this long before sleeping on it: the firmware answers a
+# sample within about a millisecond, and the wake-up from a sleep costs 10-15 % of the
+# ride on this VM. It keeps a core busy meanwhile: parallel test workers turn it off.
+DEFAULT_SPIN_S = 0.0005
+LEFTOVER_QUIET_S = 0.1   # after a RideError, frames still coming this soon are recorded too
+
+
+@dataclass(frozen=True)
+class RideSpec:
+    """What to ride: target and firmware, robot, scenario, duration, parameter overrides, seed, recording."""
+
+    target: str = "sim"
+    baud: int = DEFAULT_BAUD
+    firmware: Path | None = None
+    robot: str = "seed"
+    scenario: str = "default"
+    duration_s: float | None = None
+    overrides: dict[str, float] = field(default_factory=dict)
+    seed: int = 1
+    record: Path | None = None
+    taps: tuple = ()            # extra frame taps (a viewer): (direction, frame) -> None, never blocking
+    link_faults: LinkFaults | None = None   # damage to inject into the link (wins over the scenario's)
+    reply_timeout_s: float | None = None    # patience per step (default 2 s, 10 s with link faults)
+    spin_s: float = DEFAULT_SPIN_S          # poll the link this long before sleeping on it (0: never)
+
+
+@dataclass
+class Ride:
+    """A finished ride: its summary, per-step log, extra telemetry and the recording's path."""
+
+    summary: RideSummary
+    runner: LockstepRunner
+    scenario: Scenario
+
+
+def plant_for(spec: RideSpec, scenario: Scenario):
+    import plant
+
+    try:
+        robot = plant.load_robot(spec.robot)
+    except plant.RobotFileError as exc:
+        raise RideError(str(exc)) from exc
+    except FileNotFoundError as exc:
+        raise RideError(f"robot {spec.robot!r} not found: choose one of {', '.join(plant.list_robots())} "
+                        f"or give a .toml path") from exc
+    model = plant.Plant(robot, spec.seed, slope_rad=math.radians(scenario.slope_deg),
+                        contact=scenario.contact, imu_noise_scale=scenario.noise_scale)
+    model.reset(scenario.initial_state())
+    scenario.apply(model)
+    return model
+
+
+def _max_step_cycles(link) -> int | None:
+    if isinstance(link, SimLink):
+        return link.harness.stats().get("max_step_busy_cycles")
+    return None
+
+
+def _record_what_is_left(mav: Mav) -> None:
+    """After a RideError, take the frames already read or still coming (a reboot's STATUSTEXT)
+    off the link, so that they reach the recording and the taps; a dead link is not an error."""
+    with contextlib.suppress(LinkError, OSError):
+        mav.drain(LEFTOVER_QUIET_S)
+
+
+def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None) -> Ride:
+    """Run one ride; RideError (and the link's errors) when it cannot run. A fall is a result."""
+    scenario = load_scenario(spec.scenario)
+    duration_s = spec.duration_s if spec.duration_s is not None else (scenario.duration_s or DEFAULT_DURATION_S)
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise RideError(f"duration {duration_s} s: give a positive number of seconds")
+    model = plant_for(spec, scenario)     # before booting: building it takes time
+    recorder = Recorder(spec.record) if spec.record else None
+    try:
+        with open_target(spec.target, baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
+            faults = spec.link_faults or scenario.link_faults
+            if faults is not None and faults.active:
+                link = FaultyLink(link, faults).disarm()    # the faults start with the first step
+            runner = LockstepRunner(Mav(link), model, recorder=recorder, taps=spec.taps)
+            try:
+                params = runner.boot({**scenario.params, **spec.overrides})
+                if isinstance(link, FaultyLink):
+                    link.arm()
+                    runner.reply_timeout_s = FAULTY_REPLY_TIMEOUT_S
+                if spec.reply_timeout_s is not None:
+                    runner.reply_timeout_s = spec.reply_timeout_s
+                started = time.monotonic()
+                balanced = runner.run(duration_s, progress)
+            except RideError:
+                _record_what_is_left(runner.mav)
+                raise
+            wall_s = time.monotonic() - started
+            cycles = _max_step_cycles(getattr(link, "inner", link))
+    finally:
+        if recorder is not None:
+            recorder.close()
+    summary = summarize(runner.log, balanced=balanced, wall_time_s=wall_s, params=params,
+                        max_step_cycles=cycles, record=spec.record, link=runner.link_report())
+    return Ride(summary, runner, scenario)

@@ -1,0 +1,280 @@
+"""Ride scenarios: named TOML files in bench/scenarios/, or any path.
+
+A scenario says how a ride starts and what happens during it:
+
+    description = "start tilted 5 deg, a push at 4 s"
+    duration_s = 10.0            # optional, the CLI's --duration wins
+    [initial]                    # optional: plant.InitialState fields in their units,
+    pitch_deg = 5.0              #   angles also accepted in deg (pitch_deg, yaw_deg)
+    speed_m_s = 0.0
+    [[push]]                     # any number: a horizontal force on the chassis
+    at_s = 4.0
+    force_n = 40.0
+    duration_s = 0.1
+    height_m = 0.5               # optional, above the axle (default: the chassis COM)
+    [[sensor_fault]]             # any number: "accel"/"gyro", "stuck"/"offset"/"dropout"
+    sensor = "gyro"
+    kind = "offset"
+    t0_s = 2.0
+    t1_s = 3.0
+    offset_counts = [0, 200, 0]
+    [ground]
+    slope_deg = 0.0
+    contact = "rolling"          # or "penalty" (tyres can slip), "stand" (chassis held, wheels free)
+    [imu]
+    noise_scale = 1.0
+    [params]                     # firmware parameters set before the ride (--set wins)
+    FILTER = 1
+    [link_faults]                # optional: damage the link (bench.faults.LinkFaults; --fault wins)
+    flipped = 0.01               #   per byte: lost, flipped, doubled; delay_s; per written
+    seed = 1                     #   frame: stall (with stall_s), stall_at_write; direction
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import tomllib
+
+from bench.errors import BenchError
+from bench.link.faults import LinkFaultError, LinkFaults
+from plant.disturbance import FAULT_KINDS, SENSORS
+
+SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
+_TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params",
+             "link_faults"}
+_INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw_rad", "yaw_deg",
+                 "yaw_rate_rad_s", "x_m", "y_m"}
+_PUSH_KEYS = {"at_s", "force_n", "duration_s", "height_m"}
+_FAULT_KEYS = {"sensor", "kind", "t0_s", "t1_s", "offset_counts"}
+CONTACTS = ("rolling", "penalty", "stand")
+MIN_DURATION_S = 0.01        # one control step at the firmware's default LOOP_MS (10 ms)
+MAX_DURATION_S = 1e6         # 11.6 days of simulated time: anything longer is a typo
+DURATIONS = f"from {MIN_DURATION_S} s (one 10 ms control step) to {MAX_DURATION_S:.0f} s"
+FLOAT32_MAX = 3.4028234663852886e38   # a parameter travels as a MAVLink float32 (PARAM_SET)
+PARAM_VALUES = f"a finite number with |value| <= {FLOAT32_MAX:.8g} (a MAVLink float32)"
+
+
+class ScenarioError(BenchError):
+    """A scenario file that cannot be used; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Push:
+    """A horizontal force on the chassis, along its heading, for duration_s from at_s."""
+
+    at_s: float
+    force_n: float
+    duration_s: float
+    height_m: float | None = None
+
+
+@dataclass(frozen=True)
+class SensorFault:
+    """A window [t0_s, t1_s) in which one sensor is stuck, offset or drops out."""
+
+    sensor: str
+    kind: str
+    t0_s: float
+    t1_s: float
+    offset_counts: tuple[int, int, int] = (0, 0, 0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a ride needs besides the robot, the firmware and the seed."""
+
+    name: str
+    description: str = ""
+    duration_s: float | None = None
+    initial: dict[str, float] = field(default_factory=dict)
+    pushes: tuple[Push, ...] = ()
+    faults: tuple[SensorFault, ...] = ()
+    slope_deg: float = 0.0
+    contact: str = "rolling"
+    noise_scale: float = 1.0
+    params: dict[str, float] = field(default_factory=dict)
+    link_faults: LinkFaults | None = None   # damage to the link (bench.link.faults), None for a clean one
+
+    def initial_state(self):
+        """The plant's InitialState (degrees converted)."""
+        from plant import InitialState
+
+        values = dict(self.initial)
+        for deg_key, rad_key in (("pitch_deg", "pitch_rad"), ("yaw_deg", "yaw_rad")):
+            if deg_key in values:
+                values[rad_key] = math.radians(values.pop(deg_key))
+        return InitialState(**values)
+
+    def apply(self, plant) -> None:
+        """Register the pushes and sensor faults with a plant."""
+        for push in self.pushes:
+            plant.add_push(push.at_s, push.force_n, push.duration_s, push.height_m)
+        for fault in self.faults:
+            plant.add_sensor_fault(fault.sensor, fault.kind, fault.t0_s, fault.t1_s, fault.offset_counts)
+
+
+def duration_ok(seconds: float) -> bool:
+    """True when seconds can be a ride's duration (DURATIONS)."""
+    return math.isfinite(seconds) and MIN_DURATION_S <= seconds <= MAX_DURATION_S
+
+
+def param_ok(value: float) -> bool:
+    """True when value can be sent as a firmware parameter (PARAM_VALUES)."""
+    return math.isfinite(value) and abs(value) <= FLOAT32_MAX
+
+
+def list_scenarios() -> list[str]:
+    """Names of the scenarios shipped with the bench."""
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def _resolve(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path} not found")
+        return path
+    shipped = SCENARIO_DIR / f"{name_or_path}.toml"
+    if not shipped.is_file():
+        raise ScenarioError(f"unknown scenario {name_or_path!r}: choose one of {', '.join(list_scenarios())} "
+                            f"or give a .toml path")
+    return shipped
+
+
+def _check_keys(where: str, table: dict, allowed: set[str], required: set[str] = frozenset()) -> None:
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r} (allowed: {', '.join(sorted(allowed))})")
+    missing = sorted(required - set(table))
+    if missing:
+        raise ScenarioError(f"{where}: missing {missing[0]!r}")
+
+
+def _number(where: str, key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: {key} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def _choice(where: str, key: str, value, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise ScenarioError(f"{where}: {key} {value!r} is not one of {', '.join(allowed)}")
+    return value
+
+
+def _table(where: str, data: dict, key: str) -> dict:
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ScenarioError(f"{where}: {key} must be a table ([{key}] and its keys), got {value!r}")
+    return value
+
+
+def _tables(where: str, data: dict, key: str) -> list[dict]:
+    value = data.get(key, [])
+    if not isinstance(value, list) or not all(isinstance(table, dict) for table in value):
+        raise ScenarioError(f"{where}: {key} must be an array of tables ([[{key}]] blocks), got {value!r}")
+    return value
+
+
+def _pushes(where: str, tables: list) -> tuple[Push, ...]:
+    pushes = []
+    for i, table in enumerate(tables):
+        here = f"{where} [[push]] #{i + 1}"
+        _check_keys(here, table, _PUSH_KEYS, {"at_s", "force_n", "duration_s"})
+        values = {k: _number(here, k, v) for k, v in table.items()}
+        if values["duration_s"] <= 0:
+            raise ScenarioError(f"{here}: duration_s must be > 0 (seconds the force lasts), got {values['duration_s']!r}")
+        pushes.append(Push(**values))
+    return tuple(pushes)
+
+
+def _offset_counts(where: str, value) -> tuple[int, int, int]:
+    whole = isinstance(value, list) and len(value) == 3 and all(
+        isinstance(c, int) and not isinstance(c, bool) or isinstance(c, float) and c.is_integer() for c in value)
+    if not whole:
+        raise ScenarioError(f"{where}: offset_counts must be 3 whole numbers of raw counts [x, y, z], got {value!r}")
+    return tuple(int(c) for c in value)
+
+
+def _faults(where: str, tables: list) -> tuple[SensorFault, ...]:
+    faults = []
+    for i, table in enumerate(tables):
+        here = f"{where} [[sensor_fault]] #{i + 1}"
+        _check_keys(here, table, _FAULT_KEYS, {"sensor", "kind", "t0_s", "t1_s"})
+        t0_s, t1_s = _number(here, "t0_s", table["t0_s"]), _number(here, "t1_s", table["t1_s"])
+        if t1_s <= t0_s:
+            raise ScenarioError(f"{here}: t1_s must be after t0_s, got t0_s = {t0_s!r}, t1_s = {t1_s!r}")
+        faults.append(SensorFault(_choice(here, "sensor", table["sensor"], SENSORS),
+                                  _choice(here, "kind", table["kind"], FAULT_KINDS), t0_s, t1_s,
+                                  _offset_counts(here, table.get("offset_counts", [0, 0, 0]))))
+    return tuple(faults)
+
+
+def _read(path: Path) -> dict:
+    try:
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"{path}: not a UTF-8 TOML file ({exc.reason} at byte {exc.start})") from exc
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ScenarioError(f"{path}: {exc}") from exc
+
+
+def _duration(where: str, value) -> float | None:
+    if value is None:
+        return None
+    seconds = _number(where, "duration_s", value)
+    if not duration_ok(seconds):
+        raise ScenarioError(f"{where}: duration_s must be {DURATIONS}, got {value!r}")
+    return seconds
+
+
+def _noise_scale(where: str, value) -> float:
+    scale = _number(where, "noise_scale", value)
+    if scale < 0:
+        raise ScenarioError(f"{where}: noise_scale must be >= 0 (1: the datasheet's noise), got {value!r}")
+    return scale
+
+
+def _param(where: str, key: str, value) -> float:
+    number = _number(where, key, value)
+    if not param_ok(number):
+        raise ScenarioError(f"{where}: {key} must be {PARAM_VALUES}, got {value!r}")
+    return number
+
+
+def load_scenario(name_or_path: str) -> Scenario:
+    """A shipped scenario by name, or a scenario file by path; ScenarioError when unusable."""
+    path = _resolve(name_or_path)
+    where = str(path)
+    data = _read(path)
+    _check_keys(where, data, _TOP_KEYS)
+    initial = _table(where, data, "initial")
+    _check_keys(f"{where} [initial]", initial, _INITIAL_KEYS)
+    ground, imu, params = _table(where, data, "ground"), _table(where, data, "imu"), _table(where, data, "params")
+    _check_keys(f"{where} [ground]", ground, {"slope_deg", "contact"})
+    contact = _choice(f"{where} [ground]", "contact", ground.get("contact", "rolling"), CONTACTS)
+    _check_keys(f"{where} [imu]", imu, {"noise_scale"})
+    return Scenario(
+        name=path.stem,
+        description=str(data.get("description", "")),
+        duration_s=_duration(where, data.get("duration_s")),
+        initial={k: _number(f"{where} [initial]", k, v) for k, v in initial.items()},
+        pushes=_pushes(where, _tables(where, data, "push")),
+        faults=_faults(where, _tables(where, data, "sensor_fault")),
+        slope_deg=_number(f"{where} [ground]", "slope_deg", ground.get("slope_deg", 0.0)),
+        contact=contact,
+        noise_scale=_noise_scale(f"{where} [imu]", imu.get("noise_scale", 1.0)),
+        params={str(k): _param(f"{where} [params]", k, v) for k, v in params.items()},
+        link_faults=_link_faults(where, _table(where, data, "link_faults") if "link_faults" in data else None),
+    )
+
+
+def _link_faults(where: str, table: dict | None) -> LinkFaults | None:
+    if table is None:
+        return None
+    try:
+        return LinkFaults.from_mapping(table, f"{where} [link_faults]")
+    except LinkFaultError as exc:
+        raise ScenarioError(str(exc)) from exc

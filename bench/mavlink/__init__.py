@@ -1,0 +1,1 @@
+"""MAVLink on a Link: frame splitting, the tlog format, the `Mav` endpoint."""

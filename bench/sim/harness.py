@@ -1,0 +1,237 @@
+"""The firmware in simavr: build it, start the harness, find its pty, read its cycle counts.
+
+The harness (bench/simavr) loads the real AVR ELF, the very binary that is flashed on the
+robot, and bridges its UART0 to a pty of its own; the bench opens that pty like a serial
+device. Builds are run through make, under a lock so parallel test workers do not race.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import fcntl
+import json
+import os
+import select
+import shutil
+import signal
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+from bench.errors import FirmwareBuildError, HarnessError
+
+REPO = Path(__file__).resolve().parents[2]
+FIRMWARE_DIR = REPO / "firmware"
+HARNESS_DIR = REPO / "bench" / "simavr"
+HARNESS_BIN = HARNESS_DIR / "build" / "balancebot-simavr"
+BUILD_DIR = REPO / "build"
+START_TIMEOUT_S = 10.0
+STOP_TIMEOUT_S = 2.0
+SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")   # from libsimavr-dev: the harness builds against it
+
+
+@contextlib.contextmanager
+def _build_lock():
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    with open(BUILD_DIR / ".make.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        yield
+
+
+def _run_make(args: list[str], what: str, error: type[Exception], hint: str) -> None:
+    if shutil.which("make") is None:
+        raise error(f"make not found: apt-get install make ({what})")
+    with _build_lock():
+        proc = subprocess.run(["make", "--no-print-directory", *args], capture_output=True, text=True)
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+        raise error(f"building {what} failed: {' | '.join(tail)} ({hint})")
+
+
+def firmware_elf(baud: int) -> Path:
+    """Where `make -C firmware BAUD=baud` puts the ELF."""
+    return BUILD_DIR / "firmware" / f"baud{baud}" / "balancebot.elf"
+
+
+def build_firmware(baud: int) -> Path:
+    """Build the firmware for baud (a no-op when up to date) and return its ELF."""
+    if shutil.which("avr-gcc") is None:
+        raise FirmwareBuildError("avr-gcc not found: apt-get install gcc-avr avr-libc arduino-core-avr")
+    _run_make(["-C", str(FIRMWARE_DIR), f"BAUD={baud}", "all"], "the firmware", FirmwareBuildError,
+              "see make -C firmware")
+    return firmware_elf(baud)
+
+
+def build_harness() -> Path:
+    """Build the simavr harness when missing or stale and return its path."""
+    if not SIMAVR_HEADER.exists():
+        raise HarnessError("simavr headers not found: apt-get install simavr libsimavr-dev")
+    _run_make(["-C", str(HARNESS_DIR)], "the simavr harness", HarnessError, "see make -C bench/simavr")
+    return HARNESS_BIN
+
+
+def _die_with_parent() -> None:
+    """In the child: get SIGTERM when the bench dies, so no harness outlives it."""
+    libc = ctypes.CDLL("libc.so.6", use_errno=True)
+    pr_set_pdeathsig = 1
+    libc.prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
+class SimHarness:
+    """One simavr instance running one ELF, with its own pty, stats file and optional EEPROM file."""
+
+    def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
+                 step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
+                 imu: tuple[int, int, int, int, int, int] | None = None,
+                 imu_reset_us: int | None = None, imu_reset_chip: str = "both",
+                 extra_args: tuple[str, ...] = ()):
+        """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
+        stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
+        poll for the next sample this long before blocking (faster replies, a busy core).
+        imu: raw counts (ax, ay, az, gx, gy, gz) that an emulated ITG3200 + ADXL345 on the
+        AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent).
+        imu_reset_us: at this AVR time the emulated chips ("both", "gyro" or "accel") lose
+        their configuration, as after a supply dip (--imu-reset; needs imu)."""
+        if imu_reset_chip not in ("both", "gyro", "accel"):
+            raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
+        self.elf = Path(elf)
+        self.exact_stack = exact_stack
+        self.spin_s = spin_s
+        self.eeprom = Path(eeprom) if eeprom else None
+        self.free_run = free_run
+        self.step_log = step_log
+        self.imu = None if imu is None else tuple(int(v) for v in imu)
+        self.imu_reset = None if imu_reset_us is None else (
+            f"{int(imu_reset_us)}" + ("" if imu_reset_chip == "both" else f",{imu_reset_chip}"))
+        self.extra_args = extra_args
+        self.proc: subprocess.Popen | None = None
+        self.pty_path: Path | None = None
+        self._workdir: tempfile.TemporaryDirectory | None = None
+        self.final_stats: dict | None = None
+
+    @property
+    def stats_path(self) -> Path:
+        return Path(self._workdir.name) / "stats.json"
+
+    @property
+    def step_log_path(self) -> Path:
+        """The per-step log (with step_log=True); it lives in a temporary folder: read it before stop()."""
+        return Path(self._workdir.name) / "steps.log"
+
+    def _command(self) -> list[str]:
+        cmd = [str(HARNESS_BIN), "--firmware", str(self.elf), "--stats", str(self.stats_path)]
+        if self.eeprom:
+            cmd += ["--eeprom", str(self.eeprom)]
+        if self.free_run:
+            cmd.append("--free-run")
+        if self.step_log:
+            cmd += ["--step-log", str(self.step_log_path)]
+        if self.exact_stack:
+            cmd.append("--exact-stack")
+        if self.spin_s > 0:
+            cmd += ["--spin-us", str(min(100_000, round(self.spin_s * 1e6)))]
+        if self.imu is not None:
+            cmd += ["--imu", ",".join(str(v) for v in self.imu)]
+        if self.imu_reset is not None:
+            cmd += ["--imu-reset", self.imu_reset]
+        return cmd + list(self.extra_args)
+
+    def start(self) -> SimHarness:
+        """Start the harness and wait until it reports its pty."""
+        if not self.elf.is_file():
+            raise FirmwareBuildError(f"firmware ELF {self.elf} not found: build it with make -C firmware")
+        build_harness()
+        self._workdir = tempfile.TemporaryDirectory(prefix="balancebot-sim-")
+        self.proc = subprocess.Popen(self._command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE, preexec_fn=_die_with_parent)
+        try:
+            self.pty_path = Path(self._read_pty_line())
+        except HarnessError:
+            self.stop()
+            raise
+        return self
+
+    def _read_pty_line(self) -> str:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        line = b""
+        while time.monotonic() < deadline:
+            ready, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            if ready:
+                chunk = os.read(self.proc.stdout.fileno(), 256)
+                if not chunk:
+                    break
+                line += chunk
+                if b"\n" in line:
+                    first = line.split(b"\n", 1)[0].decode(errors="replace")
+                    if first.startswith("pty "):
+                        return first[4:].strip()
+                    raise HarnessError(f"simavr harness said {first!r} instead of its pty")
+            if self.proc.poll() is not None:
+                break
+        err = self._stderr_tail()
+        raise HarnessError(f"simavr harness did not start for {self.elf}: {err or f'no pty within {START_TIMEOUT_S:.0f} s'}")
+
+    def _stderr_tail(self) -> str:
+        if self.proc is None or self.proc.poll() is None:
+            return ""
+        return " | ".join(self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-3:])
+
+    def running(self) -> bool:
+        """True while the harness process is alive."""
+        return self.proc is not None and self.proc.poll() is None
+
+    def stats(self) -> dict:
+        """Current counters (cycles, steps, max_step_cycles, min_sp, ...): asks the harness for a fresh dump."""
+        if not self.running():
+            return self.final_stats or {}
+        before = self._stats_version()
+        self.proc.send_signal(signal.SIGUSR1)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline and self._stats_version() == before:
+            time.sleep(0.0002)   # a dump takes some 100 us: the caller gets the cycle count of now
+        return self._read_stats()
+
+    def _stats_version(self) -> tuple[int, int] | None:
+        """Which dump the stats file holds: each one is a new file renamed into place (a new inode;
+        the mtime alone repeats within the kernel's timestamp tick)."""
+        try:
+            st = self.stats_path.stat()
+        except FileNotFoundError:
+            return None
+        return st.st_ino, st.st_mtime_ns
+
+    def cpu_seconds(self) -> float:
+        """CPU time the harness process has used so far (user + system), from /proc."""
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    def _read_stats(self) -> dict:
+        try:
+            return json.loads(self.stats_path.read_text())
+        except (OSError, ValueError):
+            return {}
+
+    def reset(self) -> None:
+        """Reset the AVR (as the reset pin would); the pty stays open."""
+        if self.running():
+            self.proc.send_signal(signal.SIGUSR2)
+
+    def stop(self) -> dict:
+        """End the harness (SIGTERM, then SIGKILL) and return its final stats."""
+        if self.proc is not None:
+            if self.proc.poll() is None:
+                self.proc.terminate()
+                try:
+                    self.proc.wait(STOP_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    self.proc.kill()
+                    self.proc.wait()
+            self.proc.stdout.close()
+            self.proc.stderr.close()
+            self.final_stats = self._read_stats() if self._workdir else {}
+            self.proc = None
+        if self._workdir is not None:
+            self._workdir.cleanup()
+            self._workdir = None
+        return self.final_stats or {}

@@ -1,0 +1,1 @@
+"""Developer tools: benchmarks (perf), the results table, A/B rides against another commit."""

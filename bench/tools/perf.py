@@ -1,0 +1,380 @@
+"""`bench perf`: where the time of a lockstep ride goes, every figure a ratio from one run.
+
+1. The closed loop (firmware in simavr, plant, recording) for a ride, beside (a) the plant
+   alone stepping the same PWM trajectory and (b) the firmware alone answering the same
+   IMU samples with no plant. The closed loop's step is split into the plant, the bench's
+   own work (packing, parsing, recording) and the wait for the firmware; the harness's CPU
+   time is the emulation.
+2. Exact simavr cycles per control step for each filter, and the link's bytes per step
+   against the baud rate's capacity.
+3. Flash, static RAM and stack per build.
+4. (--suite) the HIL suite with 1 and 2 pytest-xdist workers.
+5. Replay: a 10-minute recording into an .rrd file, and a ride's recording into the firmware.
+
+The machine's speed drifts, so only ratios within one run mean much; cycles are exact.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import random
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from bench.hil.ride import RideSpec, plant_for
+from bench.hil.runner import LockstepRunner, Recorder, boot_hil, step_replies
+from bench.hil.scenario import load_scenario
+from bench.link import DEFAULT_BAUD
+from bench.mavlink.mav import Mav
+from bench.mavlink.tlog import TlogReader, TlogWriter
+from bench.sim import SimHarness, SimLink, build_firmware
+from bench.target import open_target
+
+CPU_HZ = 16_000_000
+SIMAVR_BITS_PER_BYTE = 11   # simavr's UART times 8N1 as 11 bits a byte; a real one takes 10
+LINK_BUDGET = 0.60          # of the baud rate's capacity, in either direction
+CYCLE_STEPS = 200
+FILTER_CASES = {            # name: parameters of one firmware configuration
+    "none": {"FILTER": 0},
+    "seed KF": {"FILTER": 1},
+    "textbook KF": {"FILTER": 3},
+    "EnKF N=8": {"FILTER": 2, "ENKF_N": 8},
+    "EnKF N=16": {"FILTER": 2, "ENKF_N": 16},
+    "EnKF N=32": {"FILTER": 2, "ENKF_N": 32},
+}
+
+
+# -- 1. the closed loop and its parts --------------------------------------------------
+@dataclass
+class LoopFigures:
+    """Wall and CPU seconds of a run of `steps` control steps."""
+
+    steps: int
+    sim_s: float
+    wall_s: float
+    bench_cpu_s: float      # the bench process, plant and link polling included
+    plant_s: float = 0.0    # wall time inside Plant.step
+    polled_s: float = 0.0   # the bench's CPU time spent polling the link for a reply (waiting)
+    harness_cpu_s: float = 0.0
+    bytes_to_host: int = 0
+    bytes_to_avr: int = 0
+
+    @property
+    def step_us(self) -> float:
+        """Wall microseconds per control step."""
+        return self.wall_s / self.steps * 1e6
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall second."""
+        return self.sim_s / self.wall_s
+
+    def split_us(self) -> dict[str, float]:
+        """Per step: plant, the bench's own work, waiting for the firmware; and the emulation's CPU."""
+        per = 1e6 / self.steps
+        work_s = self.bench_cpu_s - self.polled_s
+        return {"plant": self.plant_s * per, "bench": (work_s - self.plant_s) * per,
+                "wait": (self.wall_s - work_s) * per, "emulation_cpu": self.harness_cpu_s * per}
+
+
+class TimedPlant:
+    """A plant whose steps are timed and whose PWM inputs and IMU outputs are kept."""
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.spent_s = 0.0
+        self.pwm: list[tuple[int, int]] = []
+        self.samples: list = []
+
+    def sample(self):
+        """The plant's current IMU sample (the first one the firmware gets)."""
+        sample = self.plant.sample()
+        self.samples = [sample]
+        return sample
+
+    def truth(self):
+        """The plant's true state now."""
+        return self.plant.truth()
+
+    def step(self, pwm_left, pwm_right, dt_s):
+        """Plant.step, timed; the PWM and the resulting sample are kept."""
+        started = time.perf_counter()
+        result = self.plant.step(pwm_left, pwm_right, dt_s)
+        self.spent_s += time.perf_counter() - started
+        self.pwm.append((pwm_left, pwm_right))
+        self.samples.append(result.imu)
+        return result
+
+
+class _LinkMeter:
+    """Wall and CPU time, the harness's CPU, the link's bytes and polling, from now to figures()."""
+
+    def __init__(self, link):
+        self.link = link
+        self.stats, self.harness_cpu_s, self.polled_s = link.harness.stats(), link.harness.cpu_seconds(), link.polled_s
+        self.wall_s, self.cpu_s = time.perf_counter(), time.process_time()
+
+    def figures(self, steps: int, sim_s: float, plant_s: float = 0.0) -> LoopFigures:
+        """The LoopFigures of what ran since the meter was made."""
+        wall_s, cpu_s = time.perf_counter() - self.wall_s, time.process_time() - self.cpu_s
+        harness, after = self.link.harness, self.link.harness.stats()
+        return LoopFigures(steps, sim_s, wall_s, cpu_s, plant_s, self.link.polled_s - self.polled_s,
+                           harness.cpu_seconds() - self.harness_cpu_s,
+                           after["bytes_to_host"] - self.stats["bytes_to_host"],
+                           after["bytes_to_avr"] - self.stats["bytes_to_avr"])
+
+
+def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPlant, dict[str, float]]:
+    """One recorded ride; its figures, its plant (trajectory kept) and the firmware's parameters."""
+    scenario = load_scenario(spec.scenario)
+    plant = TimedPlant(plant_for(spec, scenario))
+    recorder = Recorder(spec.record) if spec.record else None
+    try:
+        with open_target("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
+            runner = LockstepRunner(Mav(link), plant, recorder=recorder)
+            params = runner.boot({**scenario.params, **spec.overrides})
+            meter = _LinkMeter(link)
+            runner.run(duration_s)
+            steps = len(plant.pwm)
+            figures = meter.figures(steps, steps * params["LOOP_MS"] / 1000, plant.spent_s)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    return figures, plant, params
+
+
+def plant_alone(spec: RideSpec, trajectory: TimedPlant, dt_s: float) -> LoopFigures:
+    """A fresh plant stepped with the closed loop's PWM; ValueError if it left the trajectory."""
+    fresh = TimedPlant(plant_for(spec, load_scenario(spec.scenario)))
+    fresh.sample()
+    wall, cpu = time.perf_counter(), time.process_time()
+    for left, right in trajectory.pwm:
+        fresh.step(left, right, dt_s)
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    if fresh.samples != trajectory.samples:
+        raise ValueError("the plant alone did not reproduce the closed loop's IMU samples: the plant is not "
+                         "deterministic for equal inputs")
+    steps = len(trajectory.pwm)
+    return LoopFigures(steps, steps * dt_s, wall, cpu, fresh.spent_s)
+
+
+def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], period_us: int,
+                   exact_stack: bool = False) -> LoopFigures:
+    """The firmware in lockstep with a canned stream of IMU samples, no plant and no recording;
+    exact_stack: the harness runs one instruction per simavr call (as before batching)."""
+    with open_target("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s, exact_stack=exact_stack) as link:
+        mav, telemetry = Mav(link), []
+        boot_hil(mav, overrides, telemetry)
+        meter = _LinkMeter(link)
+        for n, sample in enumerate(samples):
+            time_us = n * period_us
+            mav.send_hil_imu(time_us, (sample.accel_x, sample.accel_y, sample.accel_z),
+                             (sample.gyro_x, sample.gyro_y, sample.gyro_z))
+            step_replies(mav, n, time_us, 2.0, telemetry)
+        return meter.figures(len(samples), len(samples) * period_us / 1e6)
+
+
+def link_utilisation(bytes_per_step: float, baud: int, period_s: float,
+                     bits_per_byte: int = SIMAVR_BITS_PER_BYTE) -> float:
+    """Fraction of one direction's capacity that bytes_per_step uses at this baud and period."""
+    return bytes_per_step * bits_per_byte / (baud * period_s)
+
+
+# -- 2. and 3. the firmware: cycles, sizes, stack --------------------------------------
+def wobble_samples(count: int, seed: int = 7):
+    """(time_us, accel, gyro) of a robot wobbling +-10 deg with sensor noise, in raw counts."""
+    rng = random.Random(seed)
+    for n in range(count):
+        pitch = math.radians(10) * math.sin(n / 15)
+        rate_dps = math.degrees(math.radians(10) / 15 * math.cos(n / 15) * 100)
+        accel = (round(-256 * math.sin(pitch) + rng.gauss(0, 3)), round(rng.gauss(0, 3)),
+                 round(256 * math.cos(pitch) + rng.gauss(0, 3)))
+        gyro = (round(rng.gauss(0, 5)), round(rate_dps * 14.375 + rng.gauss(0, 5)), round(rng.gauss(0, 5)))
+        yield (n + 1) * 10_000, accel, gyro
+
+
+def hil_step_stats(elf: Path, params: dict[str, float], steps: int = CYCLE_STEPS, settle_s: float = 0.0,
+                   exact_stack: bool = False) -> dict:
+    """Set params, run `steps` wobbling HIL steps; the harness stats plus `hil_steps`, `state`
+    (the last BALANCE_STATE) and `busy_cycles` (per step, from the step log).
+
+    With settle_s, one more step follows after settle_s of silence, so the once-a-second
+    painted-stack scan has run since the deepest step. With exact_stack the stats' min_sp
+    is the stack high-water (the harness samples SP after every instruction)."""
+    with SimLink(SimHarness(elf, step_log=True, exact_stack=exact_stack).start()) as link:
+        mav = Mav(link)
+        mav.wait_heartbeat()
+        for name, value in params.items():
+            if mav.set_param(name, value) != value:
+                raise ValueError(f"the firmware refused {name}={value}")
+        mav.set_hil(True)
+        before = link.harness.stats()["steps"]
+        state = None
+        for time_us, accel, gyro in wobble_samples(steps):
+            state = _exchange(mav, time_us, accel, gyro)
+        stats = link.harness.stats()
+        if settle_s:
+            time.sleep(settle_s)
+            state = _exchange(mav, (steps + 1) * 10_000, accel, gyro)
+            link.harness.stats()
+        lines = link.harness.step_log_path.read_text().split("\n")
+    stats["hil_steps"] = stats["steps"] - before
+    stats["state"] = state
+    stats["busy_cycles"] = [int(line.split()[3]) for line in lines[-(steps + 1):] if len(line.split()) == 4][-steps:]
+    return stats
+
+
+def _exchange(mav: Mav, time_us: int, accel, gyro):
+    mav.send_hil_imu(time_us, accel, gyro)
+    if mav.recv_match(["BALANCE_ACTUATOR"], 2.0) is None:
+        raise TimeoutError(f"no BALANCE_ACTUATOR for the sample at {time_us} us")
+    return mav.recv_match(["BALANCE_STATE"], 2.0)
+
+
+def symbol_address(elf: Path, name: str) -> int:
+    """Data address of a symbol of the ELF (avr-nm); KeyError if absent."""
+    out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2] == name:
+            return int(parts[0], 16) & 0xFFFF
+    raise KeyError(f"symbol {name} not in {elf}")
+
+
+def section_sizes(elf: Path) -> dict[str, int]:
+    """Bytes per section of the ELF (avr-size -A)."""
+    out = subprocess.run(["avr-size", "-A", str(elf)], capture_output=True, text=True, check=True).stdout
+    sizes = {}
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
+            sizes[parts[0]] = int(parts[1])
+    return sizes
+
+
+def build_sizes(elf: Path) -> dict[str, int]:
+    """Flash (text + data) and static RAM (data + bss) of a build, in bytes."""
+    sizes = section_sizes(elf)
+    return {"flash": sizes[".text"] + sizes.get(".data", 0), "static_ram": sizes.get(".data", 0) + sizes.get(".bss", 0)}
+
+
+def filter_cycles(elf: Path) -> dict[str, dict]:
+    """Median and worst busy cycles per step and the stack left free, for every FILTER_CASES entry."""
+    end_of_bss = symbol_address(elf, "_end")
+    table = {}
+    for name, params in FILTER_CASES.items():
+        stats = hil_step_stats(elf, params, exact_stack=True)
+        busy = stats["busy_cycles"]
+        table[name] = {"median_cycles": int(statistics.median(busy)), "worst_cycles": max(busy),
+                       "stack_free_bytes": stats["min_sp"] + 1 - end_of_bss}
+    return table
+
+
+# -- 4. the suite with xdist -----------------------------------------------------------
+def suite_seconds(workers: int, paths: tuple[str, ...] = ("tests/hil",)) -> float:
+    """Wall seconds of pytest on paths with this many xdist workers; RuntimeError if it fails."""
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", str(workers), *paths],
+                          capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"pytest -n {workers} failed:\n{done.stdout[-2000:]}")
+    return time.perf_counter() - started
+
+
+# -- 5. replay -------------------------------------------------------------------------
+def tile_recording(source: Path, target: Path, minutes: float) -> tuple[int, float]:
+    """Write target as the source recording repeated (stamps shifted) to `minutes` of
+    recorded time; returns (records, seconds)."""
+    records = [(time_us, frame) for _, time_us, frame in TlogReader(source).frames()]
+    span_us = records[-1][0] - records[0][0] + 10_000
+    copies = max(1, math.ceil(minutes * 60e6 / span_us))
+    with TlogWriter(target) as writer:
+        for copy in range(copies):
+            for time_us, frame in records:
+                writer.write(time_us + copy * span_us, frame)
+    return len(records) * copies, copies * span_us / 1e6
+
+
+def replay_to_rrd(tlog: Path, rrd: Path) -> float:
+    """Wall seconds to log a whole tlog into an .rrd file (unpaced)."""
+    from bench.view.replay import open_recording, replay_frames_unpaced
+    from bench.view.viewer import Viewer, ViewerOutput
+
+    reader, _, _ = open_recording(tlog)
+    viewer = Viewer(ViewerOutput("rrd", rrd_path=rrd), name=tlog.stem)
+    started = time.perf_counter()
+    try:
+        replay_frames_unpaced(viewer.logger, reader)
+    finally:
+        viewer.close()
+    return time.perf_counter() - started
+
+
+def replay_into_firmware(tlog: Path, baud: int) -> tuple[int, float]:
+    """(samples, wall seconds) of replaying a recording into the simulated firmware."""
+    from bench.hil.replay import replay_into
+
+    report = replay_into(tlog, "sim", baud=baud, firmware=None, overrides={})
+    if not report.passed:
+        raise RuntimeError(f"the replay of {tlog} diverged from its recording: {report.first_divergence}")
+    return report.steps, report.wall_time_s
+
+
+# -- the command -----------------------------------------------------------------------
+def run(args: argparse.Namespace) -> dict:
+    """All the benchmarks the arguments ask for; one JSON-able dict of results."""
+    out: dict = {}
+    with tempfile.TemporaryDirectory(prefix="bench-perf-") as tmp:
+        record = Path(tmp) / "ride.tlog"
+        spec = RideSpec(baud=args.baud, robot=args.robot, scenario=args.scenario, record=record)
+        loop, trajectory, params = closed_loop(spec, args.duration)
+        period_us = int(round(params["LOOP_MS"] * 1000))
+        alone_plant = plant_alone(spec, trajectory, period_us / 1e6)
+        canned = (spec, trajectory.samples[:loop.steps], {**load_scenario(spec.scenario).params}, period_us)
+        alone_fw = firmware_alone(*canned)
+        out["loop"] = _loop_report(loop, alone_plant, alone_fw, args.baud, period_us / 1e6)
+        out["loop"]["firmware_one_instruction_per_call"] = _alone_report(firmware_alone(*canned, exact_stack=True))
+        if not args.skip_firmware:
+            elf = build_firmware(args.baud)
+            out["cycles"] = filter_cycles(elf)
+            out["builds"] = {f"baud{b}": build_sizes(build_firmware(b)) for b in sorted({args.baud, 115200, DEFAULT_BAUD})}
+        if not args.skip_replay:
+            out["replay"] = _replay_report(record, Path(tmp), args.replay_minutes, args.baud, loop.steps)
+    if args.suite:
+        one, two = suite_seconds(1), suite_seconds(2)
+        out["suite"] = {"paths": "tests/hil", "one_worker_s": one, "two_workers_s": two, "speedup": one / two}
+    return out
+
+
+def _loop_report(loop: LoopFigures, plant: LoopFigures, firmware: LoopFigures, baud: int, period_s: float) -> dict:
+    return {
+        "steps": loop.steps, "sim_s": loop.sim_s,
+        "closed": {"step_us": loop.step_us, "realtime_factor": loop.realtime_factor, "split_us": loop.split_us()},
+        "plant_alone": {"step_us": plant.step_us, "realtime_factor": plant.realtime_factor},
+        "firmware_alone": _alone_report(firmware),
+        "closed_over_sum": loop.step_us / (plant.step_us + firmware.step_us),
+        "bytes_per_step": {"to_host": loop.bytes_to_host / loop.steps, "to_avr": loop.bytes_to_avr / loop.steps},
+        "link_utilisation": {"baud": baud, "bits_per_byte": SIMAVR_BITS_PER_BYTE,
+                             "to_host": link_utilisation(loop.bytes_to_host / loop.steps, baud, period_s),
+                             "to_avr": link_utilisation(loop.bytes_to_avr / loop.steps, baud, period_s)},
+    }
+
+
+def _replay_report(record: Path, tmp: Path, minutes: float, baud: int, steps: int) -> dict:
+    long_tlog = tmp / "long.tlog"
+    records, recorded_s = tile_recording(record, long_tlog, minutes)
+    rrd_s = replay_to_rrd(long_tlog, tmp / "long.rrd")
+    samples, into_s = replay_into_firmware(record, baud)
+    return {"rrd": {"records": records, "recorded_s": recorded_s, "wall_s": rrd_s, "records_per_s": records / rrd_s,
+                    "realtime_factor": recorded_s / rrd_s},
+            "into_firmware": {"samples": samples, "wall_s": into_s, "samples_per_s": samples / into_s,
+                              "realtime_factor": samples * 0.01 / into_s}}
+
+
+def _alone_report(firmware: LoopFigures) -> dict:
+    return {"step_us": firmware.step_us, "realtime_factor": firmware.realtime_factor, "split_us": firmware.split_us()}

@@ -1,0 +1,48 @@
+"""The README's results table: one ride per shipped scenario, as a markdown table.
+
+    python -m bench.tools.results [--firmware ELF] [--robot NAME] [--seed N]
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+from bench.hil.ride import RideSpec, run_ride
+from bench.hil.scenario import list_scenarios
+
+HEADER = ("| scenario | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) | accel rms (deg) "
+          "| drift (m) | real-time factor |\n|---|---|---|---:|---:|---:|---:|---:|---:|")
+
+
+def _cell(value, digits: int = 2) -> str:
+    return "-" if value is None else f"{value:.{digits}f}"
+
+
+def row(name: str, summary) -> str:
+    """One table row of a ride's summary."""
+    balanced = "yes" if summary.balanced else f"no, fell at {summary.fell_at_s:.2f} s"
+    return (f"| {name} | {summary.filter} | {balanced} | {_cell(summary.max_abs_pitch_deg, 1)} "
+            f"| {_cell(summary.settle_time_s)} | {_cell(summary.est_rms_deg)} | {_cell(summary.accel_rms_deg)} "
+            f"| {summary.final_x_m:+.2f} | {summary.realtime_factor:.1f} |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Ride every shipped scenario and print the table."""
+    parser = argparse.ArgumentParser(prog="python -m bench.tools.results", description=__doc__.splitlines()[0])
+    parser.add_argument("--firmware", type=Path)
+    parser.add_argument("--robot", default="seed")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    print(HEADER)
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in list_scenarios():
+            spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=name, seed=args.seed,
+                            record=Path(tmp) / f"{name}.tlog")
+            print(row(name, run_ride(spec).summary), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,202 @@
+"""The parameter table, every refusal path of params_set, and the EEPROM image."""
+from __future__ import annotations
+
+import ctypes as C
+import math
+import struct
+
+import pytest
+
+from bench.testing.core_lib import PARAM_COUNT, Params, ParamsInfo
+
+OK, UNKNOWN, NONFINITE, RANGE, NOT_INTEGER, CONFLICT, BUFFER = range(7)
+BLANK, MAGIC, VERSION, CRC, INVALID = range(7, 12)
+IMAGE_SIZE = 4 + 4 * PARAM_COUNT + 2
+REAL32, UINT8, UINT16, INT32 = 9, 1, 3, 6
+
+PAPER = {"Q_ANGLE": 0.001, "Q_GYRO": 0.05, "R_ANGLE": 0.03, "PID_P": 1790.005, "PID_I": 0.129,
+         "PID_D": 96.881, "PID_K": 1.5, "PID_GUARD": 10, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16,
+         "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
+REQUIRED = set(PAPER) | {"ENKF_SEED", "TILT_RESUME", "TELEM_HZ", "ATT_HZ"}
+
+
+def info(core, i: int) -> ParamsInfo:
+    out = ParamsInfo()
+    assert core.params_info(i, C.byref(out)) == OK
+    return out
+
+
+def table(core) -> dict[str, ParamsInfo]:
+    return {info(core, i).name.decode(): info(core, i) for i in range(core.params_count())}
+
+
+def get(core, p: Params, name: str) -> float:
+    return core.params_get(C.byref(p), core.params_index(name.encode()))
+
+
+def test_table_has_required_parameters_with_paper_defaults(core):
+    t = table(core)
+    assert core.params_count() == PARAM_COUNT == len(t)
+    assert REQUIRED <= set(t), f"missing parameters: {REQUIRED - set(t)}"
+    for name, want in PAPER.items():
+        assert t[name].default == pytest.approx(want, rel=1e-7), f"{name} default {t[name].default}"
+
+
+def test_table_rows_are_consistent(core):
+    for name, row in table(core).items():
+        assert 0 < len(name) <= 16, f"{name}: MAVLink param_id is at most 16 chars"
+        assert row.min <= row.default <= row.max, f"{name}: default outside [min, max]"
+        assert row.type in (REAL32, UINT8, UINT16, INT32), f"{name}: type {row.type}"
+        if row.type != REAL32:
+            assert row.max < 2 ** 24, f"{name}: integer range must be exact in a float"
+
+
+def test_integer_parameters_have_integer_types(core):
+    t = table(core)
+    for name in ("LOOP_MS", "FILTER", "ENKF_N", "ENKF_SEED", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"):
+        assert t[name].type != REAL32, f"{name} should have an integer MAVLink type"
+    for name in ("Q_ANGLE", "PID_P", "TILT_LIMIT"):
+        assert t[name].type == REAL32, f"{name} should be REAL32"
+    assert (t["ENKF_N"].min, t["ENKF_N"].max) == (2, 32), "ENKF_N range must be 2..32"
+
+
+def test_defaults_fill_the_struct(core, defaults):
+    assert defaults.kf.q_angle == pytest.approx(0.001) and defaults.pid.kp == pytest.approx(1790.005)
+    assert defaults.filter == 1 and defaults.enkf_n == 16 and defaults.tilt_limit_deg == 45
+
+
+def test_set_by_name_and_index(core, defaults):
+    assert core.params_set(C.byref(defaults), b"PID_P", 1200.0) == OK
+    assert defaults.pid.kp == 1200.0
+    idx = core.params_index(b"ENKF_N")
+    assert core.params_set_index(C.byref(defaults), idx, 24.0) == OK and defaults.enkf_n == 24
+
+
+def test_name_compare_uses_16_chars_like_mavlink(core):
+    padded = b"TILT_RESUME" + b"\0" * 5
+    assert core.params_index(padded) == core.params_index(b"TILT_RESUME") >= 0
+    assert core.params_index(b"PID") == -1, "a prefix must not match"
+    assert core.params_index(b"PID_PX") == -1
+
+
+@pytest.mark.parametrize("name,value,status", [
+    ("NO_SUCH", 1.0, UNKNOWN),
+    ("PID_P", math.nan, NONFINITE),
+    ("PID_P", math.inf, NONFINITE),
+    ("PID_P", -math.inf, NONFINITE),
+    ("PID_P", -1.0, RANGE),
+    ("ENKF_N", 1.0, RANGE),
+    ("ENKF_N", 33.0, RANGE),
+    ("FILTER", 4.0, RANGE),
+    ("Q_ANGLE", 0.0, RANGE),
+    ("ENKF_N", 16.5, NOT_INTEGER),
+    ("LOOP_MS", 10.25, NOT_INTEGER),
+    ("TILT_RESUME", 45.0, CONFLICT),
+    ("TILT_LIMIT", 5.0, CONFLICT),
+])
+def test_refusals_keep_old_value(core, defaults, name, value, status):
+    before = bytes(defaults)
+    got = core.params_set(C.byref(defaults), name.encode(), value)
+    assert got == status, f"params_set({name}, {value}) returned {got}, expected {status}"
+    assert bytes(defaults) == before, f"refused params_set({name}, {value}) changed the parameters"
+
+
+def test_unknown_index_refused(core, defaults):
+    assert core.params_set_index(C.byref(defaults), PARAM_COUNT, 1.0) == UNKNOWN
+    assert math.isnan(core.params_get(C.byref(defaults), PARAM_COUNT))
+    assert core.params_info(PARAM_COUNT, C.byref(ParamsInfo())) == UNKNOWN
+
+
+def test_status_texts_are_distinct_and_fit_statustext(core):
+    texts = []
+    for st in range(12):
+        buf = C.create_string_buffer(50)
+        core.params_status_text(st, buf, 50)
+        texts.append(buf.value.decode())
+    assert len(set(texts)) == 12 and all(texts), f"status texts not distinct: {texts}"
+    assert all(len(t) <= 49 for t in texts), "STATUSTEXT holds 50 chars"
+    # a refusal goes out as "NAME: text": it must fit after the longest name
+    longest = max(len(name) for name in table(core))
+    for st in range(1, 6):
+        sent = " " * longest + ": " + texts[st]
+        assert len(sent) <= 50, f"{sent.strip()!r} after a {longest}-character name is {len(sent)} > 50 characters"
+    short = C.create_string_buffer(8)
+    core.params_status_text(RANGE, short, 8)
+    assert short.value == texts[RANGE][:7].encode(), "truncation must keep a NUL within len"
+
+
+def encode(core, p: Params) -> bytearray:
+    buf = C.create_string_buffer(IMAGE_SIZE)
+    assert core.params_encode(C.byref(p), buf, IMAGE_SIZE) == IMAGE_SIZE
+    return bytearray(buf.raw)
+
+
+def decode(core, image: bytes) -> tuple[int, Params]:
+    p = Params()
+    st = core.params_decode(C.byref(p), bytes(image), len(image))
+    return st, p
+
+
+def test_image_round_trip(core, defaults):
+    core.params_set(C.byref(defaults), b"PID_D", 12.5)
+    core.params_set(C.byref(defaults), b"ENKF_SEED", 424242.0)
+    st, back = decode(core, encode(core, defaults))
+    assert st == OK and bytes(back) == bytes(defaults), "decode(encode(p)) != p"
+
+
+def test_image_layout(core, defaults):
+    img = encode(core, defaults)
+    assert img[:4] == bytes([0x42, 0x42, 1, PARAM_COUNT]), f"header {img[:4].hex()}"
+    assert struct.unpack_from("<f", img, 4)[0] == pytest.approx(0.001), "first value is Q_ANGLE"
+    crc = core.params_crc16(bytes(img[:-2]), IMAGE_SIZE - 2)
+    assert img[-2:] == crc.to_bytes(2, "little")
+
+
+def test_crc16_is_ccitt_false(core):
+    assert core.params_crc16(b"123456789", 9) == 0x29B1, "CRC-16/CCITT-FALSE check value"
+
+
+def non_default(core) -> Params:
+    p = Params()
+    core.params_defaults(C.byref(p))
+    core.params_set(C.byref(p), b"PID_P", 1000.0)
+    return p
+
+
+@pytest.mark.parametrize("pos", range(IMAGE_SIZE))
+def test_flipped_byte_restores_defaults(core, defaults, pos):
+    img = encode(core, non_default(core))
+    img[pos] ^= 0x10
+    st, p = decode(core, img)
+    want = MAGIC if pos < 2 else VERSION if pos < 4 else CRC
+    assert st == want, f"byte {pos} flipped: status {st}, expected {want}"
+    assert bytes(p) == bytes(defaults), f"byte {pos} flipped: defaults not restored"
+
+
+def test_wrong_version_restores_defaults(core, defaults):
+    img = encode(core, non_default(core))
+    img[2] = 2
+    img[-2:] = core.params_crc16(bytes(img[:-2]), IMAGE_SIZE - 2).to_bytes(2, "little")
+    st, p = decode(core, img)
+    assert st == VERSION and bytes(p) == bytes(defaults)
+
+
+def test_blank_eeprom_restores_defaults(core, defaults):
+    st, p = decode(core, b"\xff" * IMAGE_SIZE)
+    assert st == BLANK and bytes(p) == bytes(defaults)
+
+
+def test_valid_crc_with_bad_value_restores_defaults(core, defaults):
+    img = encode(core, non_default(core))
+    idx = core.params_index(b"ENKF_N")
+    struct.pack_into("<f", img, 4 + 4 * idx, 64.0)
+    img[-2:] = core.params_crc16(bytes(img[:-2]), IMAGE_SIZE - 2).to_bytes(2, "little")
+    st, p = decode(core, img)
+    assert st == INVALID and bytes(p) == bytes(defaults), "out-of-range value behind a good CRC accepted"
+
+
+def test_short_buffers_refused(core, defaults):
+    buf = C.create_string_buffer(IMAGE_SIZE)
+    assert core.params_encode(C.byref(defaults), buf, IMAGE_SIZE - 1) == 0
+    st, p = decode(core, encode(core, defaults)[:-1])
+    assert st == BUFFER and bytes(p) == bytes(defaults)
