@@ -137,7 +137,9 @@ class ImuModel:
                     zip(omega_rad_s, self.gyro_bias_dps, white[3:], shake[3:])]
         return accel_g, gyro_dps
 
-    def _apply_faults(self, sensor: str, counts: tuple[int, int, int], time_s: float) -> tuple[tuple[int, int, int], bool]:
+    def _apply_faults(
+        self, sensor: str, counts: tuple[int, int, int], time_s: float
+    ) -> tuple[tuple[int, int, int], bool]:
         ok = True
         stuck = False
         for fault in self.faults:

@@ -149,7 +149,9 @@ class Multibody:
     def _build(self, initial: InitialState) -> None:
         ii = self.exu.itemInterface
         self.ground = self.mbs.AddObject(ii.ObjectGround())
-        self.ground_marker = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=self.ground, localPosition=[0.0, 0.0, 0.0]))
+        self.ground_marker = self.mbs.AddMarker(
+            ii.MarkerBodyRigid(bodyNumber=self.ground, localPosition=[0.0, 0.0, 0.0])
+        )
         pose = _InitialPose(self.robot, initial, self.contact, self.slope_rad)
         self._pose = pose
         self.chassis = self._add_body(pose.chassis_position, pose.rotation, pose.chassis_velocity, pose.chassis_omega,
@@ -177,12 +179,18 @@ class Multibody:
         from exudyn.rigidBodyUtilities import AngularVelocity2EulerParameters_t, RotationMatrix2EulerParameters  # noqa: PLC0415
         ep = RotationMatrix2EulerParameters(rotation)
         ep_t = AngularVelocity2EulerParameters_t(omega_world, ep)
-        node = self.mbs.AddNode(ii.NodeRigidBodyEP(
-            referenceCoordinates=list(position) + list(ep),
-            initialVelocities=list(velocity) + list(ep_t)))
-        body = self.mbs.AddObject(ii.ObjectRigidBody(mass=mass_kg, inertia=list(inertia) + [0.0, 0.0, 0.0], nodeNumber=node))
+        node = self.mbs.AddNode(
+            ii.NodeRigidBodyEP(
+                referenceCoordinates=list(position) + list(ep), initialVelocities=list(velocity) + list(ep_t)
+            )
+        )
+        body = self.mbs.AddObject(
+            ii.ObjectRigidBody(mass=mass_kg, inertia=list(inertia) + [0.0, 0.0, 0.0], nodeNumber=node)
+        )
         mass_marker = self.mbs.AddMarker(ii.MarkerBodyMass(bodyNumber=body))
-        self.mbs.AddLoad(ii.LoadMassProportional(markerNumber=mass_marker, loadVector=list(gravity_vector_m_s2(self.slope_rad))))
+        self.mbs.AddLoad(
+            ii.LoadMassProportional(markerNumber=mass_marker, loadVector=list(gravity_vector_m_s2(self.slope_rad)))
+        )
         return body
 
     def _add_wheel(self, pose: _InitialPose, side: int) -> int:
@@ -200,7 +208,8 @@ class Multibody:
         hub = self.chassis_local_m((0.0, side * self.robot.track_width_m / 2, 0.0))
         frame = self.exu.HT(rotation=_AXLE_FRAME, translation=hub)
         on_chassis = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=self.chassis, localHT=frame))
-        on_wheel = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=wheel, localHT=self.exu.HT(rotation=_AXLE_FRAME, translation=[0.0, 0.0, 0.0])))
+        axle_frame = self.exu.HT(rotation=_AXLE_FRAME, translation=[0.0, 0.0, 0.0])
+        on_wheel = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=wheel, localHT=axle_frame))
         self.mbs.AddObject(ii.ObjectJointRevoluteZ(markerNumbers=[on_chassis, on_wheel]))
         turns = self.mbs.AddNode(ii.NodeGenericData(initialCoordinates=[0.0], numberOfDataCoordinates=1))
         return self.mbs.AddObject(ii.ObjectConnectorTorsionalSpringDamper(
@@ -428,7 +437,8 @@ class _InitialPose:
         com = np.array([robot.chassis_com_forward_m, 0.0, robot.chassis_com_height_m])
         self.com_arm = self.rotation @ com
         self.chassis_position = self.axle + self.com_arm
-        self.chassis_omega = self._scaled(initial.pitch_rate_rad_s * self._axle_dir() + initial.yaw_rate_rad_s * np.array([0.0, 0.0, 1.0]))
+        omega = initial.pitch_rate_rad_s * self._axle_dir() + initial.yaw_rate_rad_s * np.array([0.0, 0.0, 1.0])
+        self.chassis_omega = self._scaled(omega)
         self.chassis_velocity = self._scaled(self._axle_velocity() + np.cross(self.chassis_omega, self.com_arm))
 
     def _sink_m(self, contact: str, slope_rad: float) -> float:

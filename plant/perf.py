@@ -44,8 +44,8 @@ def balancer_pwm(truth: TruthState, no_load_speed_m_s: float) -> tuple[float, fl
 
     The feedforward 255 * v_ref / v_no_load is the PWM whose voltage balances the back-EMF at the reference
     speed. Without it the speed error alone must supply that voltage, and the only equilibrium lies beyond the
-    no-load speed: the seed robot saturated at 5.8 s, fell forward and tumbled through the floor for the rest
-    of the ride (pitch -130..+110 deg); the README figures before this change timed that tumble.
+    no-load speed: the seed robot saturates at 5.8 s, falls forward and tumbles through the floor for the rest
+    of the ride (pitch -130..+110 deg), which would time a tumble instead of a ride.
     """
     k_pitch, k_rate, k_speed = GAINS
     reference_m_s = speed_reference_m_s(truth.time_s)
@@ -65,9 +65,13 @@ def no_load_speed_m_s(plant: Plant) -> float:
     return plant.robot.no_load_speed_rad_s * plant.robot.wheel_radius_m
 
 
-def ride(robot_name: str = "seed", internal_step_s: float = DEFAULT_INTERNAL_STEP_S["rolling"]) -> tuple[float, float, TruthState, float]:
+def ride(
+    robot_name: str = "seed", internal_step_s: float = DEFAULT_INTERNAL_STEP_S["rolling"]
+) -> tuple[float, float, TruthState, float]:
     """Run the ride once; return (seconds in Plant.step, seconds in the solver, final truth, max |pitch| rad)."""
-    plant = Plant(load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03))
+    plant = Plant(
+        load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03)
+    )
     solver_s = _instrument_solver(plant)
     step_s = 0.0
     max_pitch_rad = 0.0
@@ -106,14 +110,16 @@ def per_call_and_per_substep_us(robot_name: str = "seed") -> tuple[float, float]
 
 def _standing_solver_s(robot_name: str, internal_step_s: float) -> float:
     """Solver seconds for the first 3 s of the ride (balancing at standstill)."""
-    plant = Plant(load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03))
+    plant = Plant(
+        load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03)
+    )
     solver_s = _instrument_solver(plant)
     for _ in range(300):
         plant.step(*balancer_pwm(plant.truth(), no_load_speed_m_s(plant)), CONTROL_PERIOD_S)
     return solver_s[0]
 
 
-FORMER_DEFAULT = {"internal_step_s": 0.001, "reseat_at_input_jumps": False}  # before re-seating (2026-12-13)
+BASELINE = {"internal_step_s": 0.001, "reseat_at_input_jumps": False}  # 1 ms steps, no re-seating at input jumps
 
 
 def alternating_us_per_step(configs: dict[str, dict], robot_name: str = "seed", chunk: int = 50) -> dict[str, float]:
@@ -145,25 +151,26 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--robot", default="seed")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--split", action="store_true", help="also fit the solver cost per call and per sub-step")
-    parser.add_argument("--former", action="store_true",
-                        help="also time the former default (1 ms, no re-seating) alternating with this one")
+    parser.add_argument("--baseline", action="store_true",
+                        help="also time a 1 ms internal step without re-seating, alternating with the default")
     args = parser.parse_args(argv)
     steps = round(RIDE_S / CONTROL_PERIOD_S)
     runs = [ride(args.robot) for _ in range(args.repeat)]
     per_step_us = sorted(run[0] / steps * 1e6 for run in runs)
     solver_us = statistics.median(run[1] / steps * 1e6 for run in runs)
     final = runs[0][2]
-    print(f"robot {args.robot}: {steps} steps of {CONTROL_PERIOD_S * 1e3:.0f} ms, internal step {DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms, "
+    print(f"robot {args.robot}: {steps} steps of {CONTROL_PERIOD_S * 1e3:.0f} ms, "
+          f"internal step {DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms, "
           f"ride ended upright={not final.fallen} at x={final.x_m:.2f} m, "
           f"max |pitch| {math.degrees(runs[0][3]):.1f} deg")
     for label, value in (("best", per_step_us[0]), ("median", statistics.median(per_step_us))):
         print(f"{label:6s}: {value:7.1f} us per step  ->  {CONTROL_PERIOD_S * 1e6 / value:5.1f}x real time")
     print(f"solver (exudyn SolveSteps) median: {solver_us:.1f} us per step; the rest is Python (IMU, outputs)")
-    if args.former:
-        figures = alternating_us_per_step({"default": {}, "former default": FORMER_DEFAULT}, args.robot)
+    if args.baseline:
+        figures = alternating_us_per_step({"default": {}, "baseline": BASELINE}, args.robot)
         print("alternating in 50-step chunks: " + ", ".join(
             f"{name} {us:.1f} us ({CONTROL_PERIOD_S * 1e6 / us:.1f}x)" for name, us in figures.items())
-            + f"; ratio {figures['default'] / figures['former default']:.2f}")
+            + f"; ratio {figures['default'] / figures['baseline']:.2f}")
     if args.split:
         per_call, per_substep = per_call_and_per_substep_us(args.robot)
         print(f"solver cost fit (standing): {per_call:.1f} us per call + {per_substep:.1f} us per sub-step")

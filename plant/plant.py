@@ -15,8 +15,8 @@ from plant.state import BodyState, InitialState, StepResult, TruthState
 
 MOTOR_CIRCUITS = ("driven", "open")
 DEFAULT_CONTROL_PERIOD_S = 0.01
-# Internal step per contact, with re-seating at input jumps (plant/README.md, "Solver"): 2 ms is
-# more accurate than the former 1 ms without re-seating; the penalty tyre's friction has a time
+# Internal step per contact, with re-seating at input jumps (docs/plant.md, "Solver"): 2 ms is
+# more accurate than 1 ms without re-seating; the penalty tyre's friction has a time
 # constant of about 2 ms on the hobby robot and needs 0.5 ms (1 ms: 0.9 % off in pitch).
 DEFAULT_INTERNAL_STEP_S = {"rolling": 0.002, "stand": 0.002, "penalty": 0.0005}
 
@@ -211,7 +211,14 @@ class Plant:
 def _chip_rotation(orientation_deg: tuple[float, float, float]) -> np.ndarray:
     """Chip axes in body axes from roll, pitch, yaw (deg), applied x then y then z (fixed axes)."""
     roll, pitch, yaw = (math.radians(a) for a in orientation_deg)
-    cx, sx, cy, sy, cz, sz = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch), math.cos(yaw), math.sin(yaw)
+    cx, sx, cy, sy, cz, sz = (
+        math.cos(roll),
+        math.sin(roll),
+        math.cos(pitch),
+        math.sin(pitch),
+        math.cos(yaw),
+        math.sin(yaw),
+    )
     rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])

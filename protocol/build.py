@@ -72,7 +72,8 @@ def _run_mavgen(lang: str, xml: Path, output: Path) -> None:
 
     opts = mavgen.Opts(str(output), wire_protocol="2.0", language=lang, validate=True, strict_units=True)
     try:
-        ok = mavgen.mavgen(opts, [str(xml)])
+        with contextlib.redirect_stdout(sys.stderr):   # mavgen narrates on stdout: keep that for results
+            ok = mavgen.mavgen(opts, [str(xml)])
     except Exception as exc:  # mavgen raises bare Exceptions on bad XML
         raise ProtocolBuildError(f"mavgen failed on {DIALECT_XML}: {exc}") from exc
     if ok is False:
@@ -139,9 +140,12 @@ def install_into_pymavlink() -> Path:
     target_dir = _pymavlink_dir() / "dialects" / "v20"
     source = generate_python()
     for src, name in ((source, f"{DIALECT_NAME}.py"), (DIALECT_XML, DIALECT_XML.name)):
-        tmp = target_dir / f".{name}.tmp"
+        target = target_dir / name
+        if target.is_file() and target.read_bytes() == src.read_bytes():
+            continue
+        tmp = target_dir / f".{name}.{os.getpid()}.tmp"   # parallel installers never share a file
         shutil.copy(src, tmp)
-        os.replace(tmp, target_dir / name)
+        os.replace(tmp, target)
     return target_dir / f"{DIALECT_NAME}.py"
 
 

@@ -14,7 +14,11 @@ def print_report(out: dict) -> None:
     """The results as text tables."""
     loop = out["loop"]
     print(f"closed loop: {loop['steps']} steps ({loop['sim_s']:.1f} s simulated)")
-    rows = [("closed loop", loop["closed"]), ("plant alone", loop["plant_alone"]), ("firmware alone", loop["firmware_alone"])]
+    rows = [
+        ("closed loop", loop["closed"]),
+        ("plant alone", loop["plant_alone"]),
+        ("firmware alone", loop["firmware_alone"]),
+    ]
     for name, figures in rows:
         print(f"  {name:<15} {figures['step_us']:7.0f} us/step  {figures['realtime_factor']:5.1f}x real time")
     split = loop["closed"]["split_us"]
@@ -35,8 +39,10 @@ def print_report(out: dict) -> None:
         print(f"  build {name}: flash {b['flash']} B, static RAM {b['static_ram']} B")
     if "replay" in out:
         rrd, into = out["replay"]["rrd"], out["replay"]["into_firmware"]
-        print(f"  replay to .rrd: {rrd['records']} records ({rrd['recorded_s'] / 60:.1f} min) in {rrd['wall_s']:.1f} s: "
-              f"{rrd['records_per_s']:.0f} records/s, {rrd['realtime_factor']:.0f}x real time")
+        print(
+            f"  replay to .rrd: {rrd['records']} records ({rrd['recorded_s'] / 60:.1f} min) in {rrd['wall_s']:.1f} s: "
+            f"{rrd['records_per_s']:.0f} records/s, {rrd['realtime_factor']:.0f}x real time"
+        )
         print(f"  replay into the firmware: {into['samples']} samples in {into['wall_s']:.1f} s: "
               f"{into['samples_per_s']:.0f}/s, {into['realtime_factor']:.1f}x real time")
     if "suite" in out:

@@ -47,8 +47,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
         return cmd_replay_into(args)
     given = [option for option, dest in _INTO_ONLY if getattr(args, dest) not in (None, False)]
     if given:
-        raise OptionError(f"bench replay: {', '.join(given)} {'apply' if len(given) > 1 else 'applies'} only with "
-                          f"--into sim|DEVICE (a replay into the firmware); without --into the recording goes into rerun")
+        raise OptionError(
+            f"bench replay: {', '.join(given)} {'apply' if len(given) > 1 else 'applies'} only with "
+            f"--into sim|DEVICE (a replay into the firmware); without --into the recording goes into rerun"
+        )
     check_outputs(args, None)
     return cmd_replay_view(args)
 
@@ -60,7 +62,9 @@ def _print_report(report: ReplayReport) -> None:
           f"{verdict} (tolerance {report.tolerance:g})")
     if report.first_divergence:
         first = report.first_divergence
-        changes = ", ".join(f"{k} {_shown(v['recorded'])} -> {_shown(v['replayed'])}" for k, v in first["fields"].items())
+        changes = ", ".join(
+            f"{k} {_shown(v['recorded'])} -> {_shown(v['replayed'])}" for k, v in first["fields"].items()
+        )
         print(f"  first divergence at step {first['step']} (t = {first['time_s']:.2f} s): {changes}")
     for name, d in report.fields.items():
         if d["max_abs"] > 0 or d["nonfinite"]:

@@ -113,7 +113,10 @@ def _print_link(link: dict) -> None:
     for direction, count in (link.get("injected") or {}).items():
         if count:
             done = ", ".join(f"{count.get(k, 0)} {k}" for k in ("lost", "flipped", "doubled", "stalls") if count.get(k))
-            print(f"  link faults injected {direction.replace('_', ' ')}: {done or 'none'} of {count.get('bytes', 0)} bytes")
+            print(
+                f"  link faults injected {direction.replace('_', ' ')}: {done or 'none'} "
+                f"of {count.get('bytes', 0)} bytes"
+            )
     if link.get("bad_frames") or link.get("resends"):
         print(f"  link: {link['bad_frames']} frames failed their CRC, {link['resends']} samples sent again")
     for event in link.get("failsafes", []):

@@ -324,8 +324,10 @@ class LockstepRunner:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""
         steps = int(round(duration_s * 1e6 / self.period_us))
         if steps == 0:
-            raise RideError(f"a {duration_s:g} s ride is not one control step of LOOP_MS = {self.period_us / 1000:g} ms: "
-                            f"give a duration of at least {self.period_us / 1e6:g} s")
+            raise RideError(
+                f"a {duration_s:g} s ride is not one control step of LOOP_MS = {self.period_us / 1000:g} ms: "
+                f"give a duration of at least {self.period_us / 1e6:g} s"
+            )
         sample = self.plant.sample()
         upright = True
         for n in range(steps):

@@ -185,7 +185,9 @@ def _pushes(where: str, tables: list) -> tuple[Push, ...]:
         _check_keys(here, table, _PUSH_KEYS, {"at_s", "force_n", "duration_s"})
         values = {k: _number(here, k, v) for k, v in table.items()}
         if values["duration_s"] <= 0:
-            raise ScenarioError(f"{here}: duration_s must be > 0 (seconds the force lasts), got {values['duration_s']!r}")
+            raise ScenarioError(
+                f"{here}: duration_s must be > 0 (seconds the force lasts), got {values['duration_s']!r}"
+            )
         pushes.append(Push(**values))
     return tuple(pushes)
 

@@ -116,7 +116,11 @@ class FaultyLink(Link):
 
     # -- damage --------------------------------------------------------------------
     def _damage(self, data: bytes, direction: str) -> bytes:
-        if not self.armed or direction not in self._damaged or not (self.faults.lost or self.faults.flipped or self.faults.doubled):
+        if (
+            not self.armed
+            or direction not in self._damaged
+            or not (self.faults.lost or self.faults.flipped or self.faults.doubled)
+        ):
             return data
         rng, count, out = self._rng[direction], self.counts[direction], bytearray()
         lost, flipped, doubled = self.faults.lost, self.faults.flipped, self.faults.doubled

@@ -137,7 +137,8 @@ class Mav:
         if self.v1_frames and self.v1_frames == self.frames_in:
             return f"only MAVLink v1 frames ({self.v1_frames}): the bench needs MAVLink v2 firmware"
         names = sorted(self.dialect.mavlink_map[i].msgname for i in self.seen_ids if i in self.dialect.mavlink_map)
-        return f"{self.bytes_in} bytes, MAVLink messages {', '.join(names)} but no HEARTBEAT from system {FIRMWARE_SYSTEM_ID}"
+        return (f"{self.bytes_in} bytes, MAVLink messages {', '.join(names)} "
+                f"but no HEARTBEAT from system {FIRMWARE_SYSTEM_ID}")
 
     # -- requests ------------------------------------------------------------
     def _ask(self, send: Callable[[], None], types: list[str], condition: Callable[[object], bool],

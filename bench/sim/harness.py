@@ -170,7 +170,9 @@ class SimHarness:
             if self.proc.poll() is not None:
                 break
         err = self._stderr_tail()
-        raise HarnessError(f"simavr harness did not start for {self.elf}: {err or f'no pty within {START_TIMEOUT_S:.0f} s'}")
+        raise HarnessError(
+            f"simavr harness did not start for {self.elf}: {err or f'no pty within {START_TIMEOUT_S:.0f} s'}"
+        )
 
     def _stderr_tail(self) -> str:
         if self.proc is None or self.proc.poll() is None:

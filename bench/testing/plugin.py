@@ -4,10 +4,13 @@ Options (one group): --bench-target (sim, or a serial device / pyserial URL: the
 suite then runs on a real Nano flashed with the same build), --bench-baud,
 --bench-firmware. Fixtures, layered: `bench_target` -> `firmware` (session: the ELF,
 built once) -> `link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
-`plant_factory` (a Plant per robot name) and `hil` (runs a scenario in lockstep and
-returns the Ride: summary, per-step log, recording). A failed test keeps its
-recordings under build/hil-recordings/ and names them in its report; a passed test's
-are removed. Tests marked `hardware` need a real board and are skipped on sim.
+`pymavlink_dialect` (the dialect installed for pymavlink's own tools); `plant_factory`
+(a Plant per robot name) and `hil` (runs a scenario in lockstep and
+returns the Ride: summary, per-step log, recording); `sim_firmware` (the ELF, and the
+test is skipped on a real board). A failed test keeps its recordings under
+build/hil-recordings/ and names them in its report; a passed test's are removed.
+Markers: `hardware` (needs a real board, skipped on sim), `sim` (needs the simulated
+target: the harness's own options, emulated time, the plant's truth; skipped on a board).
 """
 from __future__ import annotations
 
@@ -47,15 +50,20 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line("markers", "hardware: needs a real board on --bench-target; skipped on sim")
+    config.addinivalue_line("markers", "sim: needs the simulated target (simavr); skipped on a real board")
+
+
+SKIP_ON_SIM = pytest.mark.skip(reason="needs a real board: run with --bench-target /dev/ttyUSB0")
+SKIP_ON_BOARD = pytest.mark.skip(reason="needs the simavr target (--bench-target sim)")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    if config.getoption("--bench-target") != "sim":
-        return
-    skip = pytest.mark.skip(reason="needs a real board: run with --bench-target /dev/ttyUSB0")
+    on_sim = config.getoption("--bench-target") == "sim"
     for item in items:
-        if "hardware" in item.keywords:
-            item.add_marker(skip)
+        if on_sim and "hardware" in item.keywords:
+            item.add_marker(SKIP_ON_SIM)
+        elif not on_sim and "sim" in item.keywords:
+            item.add_marker(SKIP_ON_BOARD)
 
 
 def _spin_s() -> float:
@@ -84,6 +92,24 @@ def firmware(bench_target: BenchTarget) -> Path | None:
     from bench.sim.harness import build_firmware
 
     return build_firmware(bench_target.baud)
+
+
+@pytest.fixture(scope="session")
+def pymavlink_dialect() -> str:
+    """The dialect's name for pymavlink's own tools (mavutil, mavlogdump.py --dialect), installed beside
+    pymavlink's dialects in this environment first (a no-op when it is already there)."""
+    import protocol.build
+
+    protocol.build.install_into_pymavlink()
+    return protocol.DIALECT_NAME
+
+
+@pytest.fixture
+def sim_firmware(bench_target: BenchTarget, firmware: Path | None) -> Path:
+    """The firmware ELF for tests that start harnesses of their own; skips the test on a real board."""
+    if not bench_target.is_sim:
+        pytest.skip("needs the simavr target (--bench-target sim)")
+    return firmware
 
 
 @pytest.fixture

@@ -167,7 +167,9 @@ def firmware_alone(spec: RideSpec, samples: list, overrides: dict[str, float], p
                    exact_stack: bool = False) -> LoopFigures:
     """The firmware in lockstep with a canned stream of IMU samples, no plant and no recording;
     exact_stack: the harness runs one instruction per simavr call (as before batching)."""
-    with open_target("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s, exact_stack=exact_stack) as link:
+    with open_target(
+        "sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s, exact_stack=exact_stack
+    ) as link:
         mav, telemetry = Mav(link), []
         boot_hil(mav, overrides, telemetry)
         meter = _LinkMeter(link)
@@ -342,7 +344,9 @@ def run(args: argparse.Namespace) -> dict:
         if not args.skip_firmware:
             elf = build_firmware(args.baud)
             out["cycles"] = filter_cycles(elf)
-            out["builds"] = {f"baud{b}": build_sizes(build_firmware(b)) for b in sorted({args.baud, 115200, DEFAULT_BAUD})}
+            out["builds"] = {
+                f"baud{b}": build_sizes(build_firmware(b)) for b in sorted({args.baud, 115200, DEFAULT_BAUD})
+            }
         if not args.skip_replay:
             out["replay"] = _replay_report(record, Path(tmp), args.replay_minutes, args.baud, loop.steps)
     if args.suite:

@@ -1,4 +1,4 @@
-"""The README's results table: one ride per shipped scenario, as a markdown table.
+"""The results table of docs/results.md: one ride per shipped scenario, as a markdown table.
 
     python -m bench.tools.results [--firmware ELF] [--robot NAME] [--seed N]
 """

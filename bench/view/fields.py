@@ -92,5 +92,7 @@ def message_dtype(message_class) -> np.dtype:
             fields.append((name, _NUMPY_TYPES[code], (n,)) if n > 1 else (name, _NUMPY_TYPES[code]))
     dtype = np.dtype(fields)
     if dtype.itemsize != message_class.unpacker.size:
-        raise ValueError(f"{message_class.msgname}: numpy layout {dtype.itemsize} bytes, wire {message_class.unpacker.size}")
+        raise ValueError(
+            f"{message_class.msgname}: numpy layout {dtype.itemsize} bytes, wire {message_class.unpacker.size}"
+        )
     return dtype

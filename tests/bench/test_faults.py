@@ -35,7 +35,9 @@ def test_the_same_seed_damages_the_same_bytes_however_reads_are_chunked():
 def test_each_fault_happens_at_its_rate(kind):
     out, count = _through(LinkFaults(**{kind: 0.05}, seed=2), 4096)
     expected, sigma = 0.05 * len(PAYLOAD), math.sqrt(0.05 * 0.95 * len(PAYLOAD))
-    assert abs(count[kind] - expected) < 4 * sigma, f"{count[kind]} {kind} bytes, expected {expected:.0f} +- {sigma:.0f}"
+    assert abs(count[kind] - expected) < 4 * sigma, (
+        f"{count[kind]} {kind} bytes, expected {expected:.0f} +- {sigma:.0f}"
+    )
     assert count["bytes"] == len(PAYLOAD)
     change = {"lost": -count[kind], "flipped": 0, "doubled": count[kind]}[kind]
     assert len(out) == len(PAYLOAD) + change, f"{kind}: {len(out)} bytes out of {len(PAYLOAD)}"

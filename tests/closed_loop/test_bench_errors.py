@@ -130,9 +130,8 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.sim
 def test_kill_9_leaves_a_recording_that_replays_and_no_harness(bench_target, firmware, tmp_path):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
     record = tmp_path / "killed.tlog"
     proc = subprocess.Popen([sys.executable, "-m", "bench.cli", "ride", "--duration", "60", "--firmware",
                              str(firmware), "--record", str(record)], cwd=REPO,

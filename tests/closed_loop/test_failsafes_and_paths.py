@@ -16,12 +16,6 @@ from bench.testing.ptypair import SerialFront
 CPU_HZ = 16_000_000
 
 
-@pytest.fixture
-def sim_only(bench_target):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-
-
 def test_tilt_beyond_the_limit_stops_the_motors_in_the_loop(hil):
     ride = hil("tilt_forward", duration_s=10.0, overrides={"FILTER": 0, "TILT_LIMIT": 20, "TILT_RESUME": 2})
     log = ride.runner.log
@@ -76,7 +70,8 @@ def _assert_reaction(before_ms: float, after_ms: float, params: dict) -> None:
         f"HIL_TIMEOUT + LOOP_MS = {timeout_ms + loop_ms:g} ms")
 
 
-def test_a_silent_bench_trips_the_hil_timeout_in_the_loop(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_a_silent_bench_trips_the_hil_timeout_in_the_loop(firmware, plant_factory):
     """The timeout trips within HIL_TIMEOUT plus one loop period of firmware time after the last sample."""
     link = SimLink(SimHarness(firmware, step_log=True).start())
     with link:
@@ -94,7 +89,8 @@ def test_a_silent_bench_trips_the_hil_timeout_in_the_loop(sim_only, firmware, pl
     assert runner.log.pwm_left[-1] == 0, "motors driven in the step that reported the link failsafe"
 
 
-def test_a_partial_frame_before_the_silence_does_not_delay_the_hil_timeout(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_a_partial_frame_before_the_silence_does_not_delay_the_hil_timeout(firmware, plant_factory):
     """A sample cut short (a cable pulled mid-frame) and then silence: the timeout still trips on time."""
     link = SimLink(SimHarness(firmware, step_log=True).start())
     with link:
@@ -105,7 +101,8 @@ def test_a_partial_frame_before_the_silence_does_not_delay_the_hil_timeout(sim_o
         _assert_reaction(*_first_output_after_silence_ms(link.harness, last, 240), runner.params)
 
 
-def test_a_reset_mid_ride_is_reported_and_the_firmware_restarts_safe(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_a_reset_mid_ride_is_reported_and_the_firmware_restarts_safe(firmware, plant_factory):
     """SIGUSR2 resets the AVR between two steps: RideError names the step; normal mode, motors off."""
     link = SimLink(SimHarness(firmware).start())
     with link:
@@ -115,7 +112,9 @@ def test_a_reset_mid_ride_is_reported_and_the_firmware_restarts_safe(sim_only, f
         deadline = time.monotonic() + 2.0
         while link.harness.stats().get("resets") != 1 and time.monotonic() < deadline:
             time.sleep(0.01)
-        with pytest.raises(RideError, match=f"rebooted or left HIL mode during step 50 .*system_status {d.MAV_STATE_BOOT}"):
+        with pytest.raises(
+            RideError, match=f"rebooted or left HIL mode during step 50 .*system_status {d.MAV_STATE_BOOT}"
+        ):
             runner.step(50, sample)
         heartbeat = runner.mav.recv_match(["HEARTBEAT"], 3.0)
         runner.mav.send_hil_imu(51 * runner.period_us, (0, 0, 256), (0, 0, 0))
@@ -140,7 +139,8 @@ def _from_hil_entry(path) -> list[tuple]:
              bytes(r.msg.get_payload())) for r in records[start + 1:]]
 
 
-def test_ride_through_a_pty_pair_matches_the_direct_ride(sim_only, firmware, tmp_path):
+@pytest.mark.sim
+def test_ride_through_a_pty_pair_matches_the_direct_ride(firmware, tmp_path):
     """The real-serial code path: a pty pair in front of the harness, opened by device name."""
     direct = run_ride(RideSpec(firmware=firmware, duration_s=2.0, record=tmp_path / "direct.tlog"))
     harness = SimHarness(firmware).start()

@@ -11,10 +11,9 @@ import protocol
 from bench.hil.golden import GOLDEN_DIR, compare, manifest, ride_golden
 
 
+@pytest.mark.sim
 @pytest.mark.parametrize("name", sorted(manifest()))
-def test_ride_matches_its_golden_recording(bench_target, firmware, tmp_path, name):
-    if not bench_target.is_sim:
-        pytest.skip("golden recordings are of the simavr target")
+def test_ride_matches_its_golden_recording(firmware, tmp_path, name):
     fresh = tmp_path / f"{name}.tlog"
     ride_golden(name, fresh, firmware)
     divergence = compare(GOLDEN_DIR / f"{name}.tlog", fresh)

@@ -14,12 +14,6 @@ from bench.target import open_target
 RIDE_S = 1.0
 
 
-@pytest.fixture
-def sim_only(bench_target):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-
-
 def _steps(log, count=None):
     """What the firmware did, step by step: PWM and estimate (exact floats)."""
     rows = list(zip(log.time_s, log.pwm_left, log.pwm_right, log.estimate_rad, log.variance_rad2))
@@ -42,7 +36,8 @@ def _assert_each_sample_stepped_once(record):
     assert not gaps, f"control steps not consecutive across samples: {gaps[:5]}"
 
 
-def test_one_percent_damage_both_ways_changes_nothing_but_time(sim_only, hil):
+@pytest.mark.sim
+def test_one_percent_damage_both_ways_changes_nothing_but_time(hil):
     clean = hil("stand", duration_s=RIDE_S)
     faults = LinkFaults(flipped=0.006, lost=0.002, doubled=0.002, seed=3)
     faulty = hil("stand", duration_s=RIDE_S, link_faults=faults)
@@ -57,7 +52,8 @@ def test_one_percent_damage_both_ways_changes_nothing_but_time(sim_only, hil):
     assert not link["failsafes"], f"the link failsafe tripped: {link['failsafes']}"
 
 
-def test_the_recording_keeps_every_frame_that_arrived_and_marks_the_damage(sim_only, hil):
+@pytest.mark.sim
+def test_the_recording_keeps_every_frame_that_arrived_and_marks_the_damage(hil):
     faulty = hil("stand", duration_s=RIDE_S, link_faults=LinkFaults(flipped=0.01, seed=4))
     records = list(TlogReader(faulty.summary.record))
     received = sum(1 for r in records if r.msg.get_srcSystem() == 1)
@@ -69,7 +65,8 @@ def test_the_recording_keeps_every_frame_that_arrived_and_marks_the_damage(sim_o
         f"{len(marks)} damage marks counting {resent} resends, the ride made {faulty.summary.link['resends']}")
 
 
-def test_ten_percent_damage_toward_the_firmware_resynchronises(sim_only, hil):
+@pytest.mark.sim
+def test_ten_percent_damage_toward_the_firmware_resynchronises(hil):
     clean = hil("stand", duration_s=0.3)
     faulty = hil("stand", duration_s=0.3, link_faults=LinkFaults(flipped=0.1, direction="to_firmware", seed=5))
     link = faulty.summary.link
@@ -80,12 +77,14 @@ def test_ten_percent_damage_toward_the_firmware_resynchronises(sim_only, hil):
     _assert_each_sample_stepped_once(faulty.summary.record)
 
 
-def test_ten_percent_damage_both_ways_is_reported_not_hidden(sim_only, hil, tmp_path):
+@pytest.mark.sim
+def test_ten_percent_damage_both_ways_is_reported_not_hidden(hil, tmp_path):
     with pytest.raises(RideError, match=r"no BALANCE_(ACTUATOR|STATE) for step \d+ .* resends of the sample"):
         hil("stand", duration_s=1.0, link_faults=LinkFaults(flipped=0.1, seed=6), reply_timeout_s=1.5)
 
 
-def test_a_stall_past_the_hil_timeout_trips_the_failsafe_and_is_reported(sim_only, hil):
+@pytest.mark.sim
+def test_a_stall_past_the_hil_timeout_trips_the_failsafe_and_is_reported(hil):
     faulty = hil("stand", duration_s=1.0, link_faults=LinkFaults(stall_at_write=40, stall_s=1.2))
     failsafes = faulty.summary.link["failsafes"]
     texts = [m.text for m in faulty.runner.telemetry if m.get_type() == "STATUSTEXT"]
@@ -95,7 +94,8 @@ def test_a_stall_past_the_hil_timeout_trips_the_failsafe_and_is_reported(sim_onl
     assert log.pwm_left[39] == 0 and log.pwm_right[39] == 0, "the motors ran in the failsafe step"
 
 
-def test_the_boot_handshake_survives_a_damaged_link(sim_only, firmware):
+@pytest.mark.sim
+def test_the_boot_handshake_survives_a_damaged_link(firmware):
     """HEARTBEAT, HIL mode, a parameter set and the whole list through 1 % flipped bytes both
     ways: lost requests and answers are asked for again."""
     with open_target("sim", firmware=firmware) as link:

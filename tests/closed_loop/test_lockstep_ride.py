@@ -21,12 +21,6 @@ REPO = Path(__file__).resolve().parents[2]
 BENCH = [sys.executable, "-m", "bench.cli"]
 
 
-@pytest.fixture
-def sim_only(bench_target):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-
-
 def test_two_rides_are_bit_identical(hil):
     first = hil("default", duration_s=3.0)
     second = hil("default", duration_s=3.0)
@@ -50,11 +44,11 @@ def test_a_different_seed_gives_a_different_ride(hil):
         "the plant's seed does not reach the recording")
 
 
-def test_recording_holds_inputs_outputs_and_truth_for_every_step(hil, monkeypatch):
+def test_recording_holds_inputs_outputs_and_truth_for_every_step(hil, monkeypatch, pymavlink_dialect):
     monkeypatch.setenv("MAVLINK20", "1")     # pymavlink's tools read v2 frames with the dialect
     ride = hil("default", duration_s=2.0)
     steps = ride.summary.steps
-    log = mavutil.mavlink_connection(ride.summary.record, dialect="balancebot")
+    log = mavutil.mavlink_connection(ride.summary.record, dialect=pymavlink_dialect)
     counts: dict[str, int] = {}
     truth_sources = set()
     while (msg := log.recv_match()) is not None:
@@ -101,7 +95,8 @@ def _steps(runner, count: int):
     return sample
 
 
-def test_resend_latency_is_timed_on_the_first_reply_only(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_resend_latency_is_timed_on_the_first_reply_only(firmware, plant_factory):
     """The adaptive resend time of a damaged link comes from the latency of the reply that the
     bench waits for with nothing else to do. The second reply arrives while the plant steps;
     counting its ~0 wait halved the median and put the resend time on its 5 ms floor."""
@@ -117,7 +112,8 @@ def test_resend_latency_is_timed_on_the_first_reply_only(sim_only, firmware, pla
         f"alone takes longer, so a wait that was no wait was timed ({latencies_ms[:5]})")
 
 
-def test_firmware_reboot_mid_ride_is_reported(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_firmware_reboot_mid_ride_is_reported(firmware, plant_factory):
     link, runner = _boot_runner(firmware, plant_factory)
     with link:
         sample = _steps(runner, 20)
@@ -128,7 +124,8 @@ def test_firmware_reboot_mid_ride_is_reported(sim_only, firmware, plant_factory)
     assert "step 20" in str(caught.value), f"the error does not name the step: {caught.value}"
 
 
-def test_leaving_hil_mode_mid_ride_is_reported(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_leaving_hil_mode_mid_ride_is_reported(firmware, plant_factory):
     link, runner = _boot_runner(firmware, plant_factory)
     with link:
         sample = _steps(runner, 5)
@@ -137,7 +134,8 @@ def test_leaving_hil_mode_mid_ride_is_reported(sim_only, firmware, plant_factory
             runner.step(5, sample)
 
 
-def test_missing_reply_names_the_step_and_what_came(sim_only, firmware, plant_factory):
+@pytest.mark.sim
+def test_missing_reply_names_the_step_and_what_came(firmware, plant_factory):
     link, runner = _boot_runner(firmware, plant_factory)
     with link:
         sample = _steps(runner, 5)
@@ -155,7 +153,8 @@ def _bench(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
     return subprocess.run([*BENCH, *args], capture_output=True, text=True, timeout=timeout, cwd=REPO)
 
 
-def test_bench_ride_json_is_one_object_with_the_summary(sim_only, firmware, tmp_path):
+@pytest.mark.sim
+def test_bench_ride_json_is_one_object_with_the_summary(firmware, tmp_path):
     record = tmp_path / "ride.tlog"
     proc = _bench("ride", "--json", "--duration", "2", "--firmware", str(firmware), "--record", str(record))
     assert proc.returncode == 0, f"bench ride failed: {proc.stderr}"
@@ -177,14 +176,16 @@ def test_bench_ride_json_is_one_object_with_the_summary(sim_only, firmware, tmp_
     (["--robot", "no_such_robot"], "not found"),
     (["--duration", "-1"], "expected seconds from 0.01 s"),
 ])
-def test_bench_ride_errors_are_one_clear_line(sim_only, firmware, args, expected):
+@pytest.mark.sim
+def test_bench_ride_errors_are_one_clear_line(firmware, args, expected):
     proc = _bench("ride", "--duration", "1", "--firmware", str(firmware), *args)
     assert proc.returncode != 0, f"bench ride {args} succeeded"
     assert expected in proc.stderr, f"bench ride {args}: stderr {proc.stderr!r} lacks {expected!r}"
     assert "Traceback" not in proc.stderr, f"bench ride {args} printed a traceback"
 
 
-def test_killed_ride_leaves_a_readable_recording(sim_only, firmware, tmp_path):
+@pytest.mark.sim
+def test_killed_ride_leaves_a_readable_recording(firmware, tmp_path):
     record = tmp_path / "killed.tlog"
     proc = subprocess.Popen([*BENCH, "ride", "--duration", "60", "--firmware", str(firmware), "--record",
                              str(record)], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

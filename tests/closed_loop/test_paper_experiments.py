@@ -2,7 +2,7 @@
 
 The filter experiments hold the robot on a stand at 5 deg with the motors off (PID gains
 0), so the filter sees a steady tilt with the sensors' noise and offsets, as on the
-paper's bench. The figures the README quotes come from these tests (run with -s).
+paper's bench. The figures docs/results.md quotes come from these tests (run with -s).
 """
 from __future__ import annotations
 

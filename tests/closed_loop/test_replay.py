@@ -14,9 +14,9 @@ from bench.mavlink.tlog import TlogReader, TlogWriter
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, bench_target, firmware):
-    """A 2 s bench ride with R_ANGLE = 0.05, recorded."""
+    """A 2 s bench ride with R_ANGLE = 0.05, recorded (the simulated target: its plant's truth is recorded)."""
     if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
+        pytest.skip("needs the simavr target (--bench-target sim)")
     path = tmp_path_factory.mktemp("replay") / "ride.tlog"
     run_ride(RideSpec(firmware=firmware, duration_s=2.0, overrides={"R_ANGLE": 0.05}, record=path))
     return path
@@ -145,7 +145,8 @@ def test_nan_on_one_side_is_a_divergence(recorded, firmware, tmp_path):
     _with_nan_estimates(recorded, poisoned, {5, 6, 7})
     report = _replay(poisoned, firmware, tolerance=1.0)
     assert not report.passed, "NaN estimates in the recording replayed as within tolerance"
-    assert report.first_divergence["step"] == 5 and report.first_divergence["fields"]["estimate"]["recorded"] == "nan", (
-        f"first divergence: {report.first_divergence}")
+    assert (
+        report.first_divergence["step"] == 5 and report.first_divergence["fields"]["estimate"]["recorded"] == "nan"
+    ), f"first divergence: {report.first_divergence}"
     assert report.fields["estimate"]["nonfinite"] == 3, f"estimate: {report.fields['estimate']}"
     assert report.fields["estimate"]["max_abs"] < 1.0, "finite steps should still be compared as numbers"

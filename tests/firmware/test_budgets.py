@@ -20,14 +20,7 @@ STACK_FREE_MIN = 150                   # bytes never touched, worst case
 STEPS = 200
 
 
-@pytest.fixture
-def sim_firmware(bench_target, firmware):
-    if not bench_target.is_sim:
-        pytest.skip("cycle counts need the simavr target")
-    return firmware
-
-
-# Worst busy cycles per step measured with this firmware (see the README's budget table),
+# Worst busy cycles per step measured with this firmware (the budget table in docs/performance.md),
 # plus 3 %: a regression guard that fails when a change makes a step more expensive.
 MEASURED_CEILING = {"none": 17_250, "seed-kf": 22_400, "textbook-kf": 22_500, "enkf16": 55_900}
 CASES = [

@@ -11,18 +11,12 @@ from bench.sim import SimHarness, SimLink
 
 G_COUNTS = 256            # ADXL345 full resolution: counts per g
 STEP_US = 10_000
+MAX_FRAMES_PER_STEP = 200  # a step answers with a few frames; this many means a runaway stream
 
 
 def accel_for_pitch(pitch_rad: float) -> tuple[int, int, int]:
     """ADXL345 counts of gravity alone with the chassis pitched forward by pitch_rad."""
     return (round(-G_COUNTS * math.sin(pitch_rad)), 0, round(G_COUNTS * math.cos(pitch_rad)))
-
-
-@pytest.fixture
-def sim_firmware(bench_target, firmware):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-    return firmware
 
 
 def boot(elf, **harness_options) -> tuple[SimLink, Mav, list]:
@@ -62,13 +56,15 @@ def test_hil_heartbeat_follows_sample_time_not_wall_time(mav: Mav):
     kinds = []
     for n in range(250):                      # 2.5 s of sample time, in a fraction of that wall time
         mav.send_hil_imu(n * STEP_US, (0, 0, G_COUNTS), (0, 0, 0))
-        while True:
+        for _ in range(MAX_FRAMES_PER_STEP):
             msg = mav.recv(2.0)
             assert msg is not None, f"step {n}: reply incomplete"
             if msg.get_type() in ("BALANCE_ACTUATOR", "BALANCE_STATE", "HEARTBEAT"):
                 kinds.append((n, msg.get_type()))
             if msg.get_type() == "BALANCE_STATE":
                 break
+        else:
+            raise AssertionError(f"step {n}: no BALANCE_STATE within {MAX_FRAMES_PER_STEP} frames")
     beats = [n for n, kind in kinds if kind == "HEARTBEAT"]
     assert beats == [1, 101, 201], f"HEARTBEATs arrived before the states of steps {beats}, expected 1, 101, 201"
 
@@ -116,6 +112,7 @@ def test_each_sample_gets_one_reply_then_its_state(mav: Mav):
         mav.send_hil_imu(n * STEP_US, (0, 0, G_COUNTS), (0, 0, 0))
         frames = []
         while len([f for f in frames if f.get_type() in ("BALANCE_ACTUATOR", "BALANCE_STATE")]) < 2:
+            assert len(frames) < MAX_FRAMES_PER_STEP, f"sample {n}: {len(frames)} frames and no complete reply"
             msg = mav.recv(2.0)
             assert msg is not None, f"sample {n}: reply incomplete, got {[f.get_type() for f in frames]}"
             frames.append(msg)
@@ -178,7 +175,9 @@ def test_silent_bench_trips_the_hil_timeout(mav: Mav):
     msg = mav.recv_match(["STATUSTEXT"], 2.0, condition=lambda m: "HIL timeout" in m.text, keep_others=others)
     assert msg is not None, f"no HIL timeout STATUSTEXT after {2 * timeout_s:.2f} s of silence: {texts(others)}"
     reply, _ = step(mav, 2 * STEP_US)
-    assert reply.flags & d.BALANCE_STATUS_FAILSAFE_LINK, f"reply after the timeout lacks FAILSAFE_LINK: {reply.flags:#x}"
+    assert reply.flags & d.BALANCE_STATUS_FAILSAFE_LINK, (
+        f"reply after the timeout lacks FAILSAFE_LINK: {reply.flags:#x}"
+    )
     assert (reply.pwm_left, reply.pwm_right) == (0, 0), "motors driven in the step that reported the timeout"
 
 

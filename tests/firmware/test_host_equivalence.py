@@ -12,16 +12,12 @@ import ctypes as C
 import math
 import random
 import struct
-import sys
-from pathlib import Path
 
 import pytest
 
+import bench.testing.core_lib as host_core
 from bench.mavlink.mav import Mav
 from bench.sim import SimHarness, SimLink
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "host"))
-import bench.testing.core_lib as host_core
 
 STEPS = 150
 
@@ -71,7 +67,11 @@ def host_outputs(filter_id: int, loop_ms: float) -> list[tuple]:
     previous_us = None
     for time_us, accel, gyro in samples():
         # the firmware's dt: the nominal period first, then the stamp difference in float32
-        dt_s = f32(f32(round(loop_ms * 1000)) * f32(1e-6)) if previous_us is None else f32(f32(time_us - previous_us) * f32(1e-6))
+        dt_s = (
+            f32(f32(round(loop_ms * 1000)) * f32(1e-6))
+            if previous_us is None
+            else f32(f32(time_us - previous_us) * f32(1e-6))
+        )
         previous_us = time_us
         raw = host_core.ImuRaw(*accel, *gyro)
         core.balance_step(C.byref(state), C.byref(params), C.byref(raw), dt_s, C.byref(out))
@@ -81,10 +81,8 @@ def host_outputs(filter_id: int, loop_ms: float) -> list[tuple]:
 
 
 @pytest.mark.parametrize("filter_id", [0, 1, 2, 3], ids=["none", "seed-kf", "enkf", "textbook-kf"])
-def test_avr_and_host_agree_to_the_bit(bench_target, firmware, filter_id):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-    avr = firmware_outputs(firmware, filter_id)
+def test_avr_and_host_agree_to_the_bit(sim_firmware, filter_id):
+    avr = firmware_outputs(sim_firmware, filter_id)
     host = host_outputs(filter_id, loop_ms=10.0)
     fields = ("estimate", "bias", "uncertainty", "accel_angle", "pwm_left", "pwm_right")
     for step, (a, h) in enumerate(zip(avr, host)):

@@ -14,16 +14,10 @@ from bench.mavlink.mav import Mav
 from bench.sim import SimHarness, SimLink
 
 STEP_US = 10_000
+MESSAGES_PER_S_MAX = 2000               # normal mode sends RAW_IMU and BALANCE_STATE at TELEM_HZ, far below
 AT_REST = (0, 0, 256, 0, 0, 0)         # ax, ay, az (ADXL345, 256 counts/g), gx, gy, gz
 ENKF16_BUDGET = 64_000                 # tests/sim/test_budgets.py: 40 % of the period
 SECONDS = 2.5                          # covers two HEARTBEATs with their stack scan
-
-
-@pytest.fixture
-def sim_firmware(bench_target, firmware):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-    return firmware
 
 
 def boot_with_imu(elf, imu, **harness_options) -> tuple[SimLink, Mav, list]:
@@ -38,7 +32,8 @@ def boot_with_imu(elf, imu, **harness_options) -> tuple[SimLink, Mav, list]:
 def collect(mav: Mav, sim_seconds: float) -> list:
     """Every message until the firmware's RAW_IMU stamps span sim_seconds."""
     messages, first_us = [], None
-    while True:
+    cap = int(sim_seconds * MESSAGES_PER_S_MAX)
+    for _ in range(cap):
         msg = mav.recv(2.0)
         assert msg is not None, f"the firmware went quiet in normal mode ({mav.heard()})"
         messages.append(msg)
@@ -46,6 +41,7 @@ def collect(mav: Mav, sim_seconds: float) -> list:
             first_us = msg.time_usec if first_us is None else first_us
             if msg.time_usec - first_us >= sim_seconds * 1e6:
                 return messages
+    raise AssertionError(f"{cap} messages without RAW_IMU stamps spanning {sim_seconds} s")
 
 
 def texts(messages) -> list[str]:
@@ -176,6 +172,8 @@ def test_a_dead_accelerometer_is_reported_once_and_keeps_the_motors_off(sim_firm
     dead = [t for t in said if "accelerometer reads 0" in t]
     assert len(dead) == 1, f"the dead accelerometer was reported {len(dead)} times: {said}"
     assert not any("IMU had reset" in t for t in said), f"an intact setup was 'repaired': {said}"
-    armed = [m for m in messages if m.get_type() == "HEARTBEAT" and m.base_mode & mav.dialect.MAV_MODE_FLAG_SAFETY_ARMED]
+    armed = [
+        m for m in messages if m.get_type() == "HEARTBEAT" and m.base_mode & mav.dialect.MAV_MODE_FLAG_SAFETY_ARMED
+    ]
     assert not armed, f"HEARTBEAT says armed with a dead accelerometer: {armed[0]}"
     assert stats["motor_duty_max"] == 0, f"motor pins driven with a dead accelerometer: {stats}"

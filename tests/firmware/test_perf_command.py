@@ -17,7 +17,9 @@ def test_bench_perf_reports_the_loop_its_parts_and_replay(capsys):
     split = loop["closed"]["split_us"]
     assert abs(sum(split[k] for k in ("plant", "bench", "wait")) - loop["closed"]["step_us"]) < 1.0, (
         f"the split {split} does not add up to the step's {loop['closed']['step_us']:.0f} us")
-    assert loop["bytes_per_step"]["to_avr"] > 12, "each step sends a BALANCE_HIL_IMU frame (12 bytes of framing + payload)"
+    assert loop["bytes_per_step"]["to_avr"] > 12, (
+        "each step sends a BALANCE_HIL_IMU frame (12 bytes of framing + payload)"
+    )
     rrd = out["replay"]["rrd"]
     assert rrd["recorded_s"] >= 3.0 and rrd["records"] > 0, f"the tiled recording is too short: {rrd}"
     assert out["replay"]["into_firmware"]["samples"] == 100, f"replay into the firmware: {out['replay']}"

@@ -24,6 +24,7 @@ CPU_HZ = 16_000_000
 BYTE_CYCLES = 176                 # simavr's byte time at 1,000,000 baud (11 bits of 16 cycles)
 MAX_PAYLOAD = 40                  # the firmware's MAVLINK_MAX_PAYLOAD_LEN
 STEP_US = 10_000
+MAX_FRAMES_PER_STEP = 200        # a step answers with a few frames; this many means a runaway stream
 TILTED = ((-13, 0, 256), (0, 40, 0))   # a constant sample: about 3 deg forward, turning: the PWM moves
 FLOOD_BYTES = 300_000             # normal mode: 3.3 s of line time at 1,000,000 baud
 HIL_FLOOD_BYTES = 9_000           # HIL mode: 0.1 s of line time, well inside HIL_TIMEOUT
@@ -33,13 +34,6 @@ KINDS = ("random_bytes", "truncated", "wrong_crc", "mavlink_v1", "oversized", "u
 UNKNOWN_IDS = ("HEARTBEAT", "SET_MODE", "COMMAND_INT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE",
                "PARAM_VALUE", "BALANCE_ACTUATOR", "BALANCE_STATE")
 RECEIVED = ("BALANCE_HIL_IMU", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "PARAM_SET", "COMMAND_LONG")
-
-
-@pytest.fixture
-def sim_firmware(bench_target, firmware):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-    return firmware
 
 
 def message_class(d, name: str):
@@ -269,12 +263,17 @@ def _sample_frame(mav: Mav, n: int) -> bytes:
 def _replies(mav: Mav, n: int, timeout_s: float, kept: list) -> list:
     """The BALANCE_ACTUATORs up to sample n's BALANCE_STATE or timeout_s of silence; all frames go to kept."""
     got = []
-    while (msg := mav.recv(timeout_s)) is not None:
+    for _ in range(MAX_FRAMES_PER_STEP):
+        msg = mav.recv(timeout_s)
+        if msg is None:
+            break
         kept.append(msg)
         if msg.get_type() == "BALANCE_ACTUATOR":
             got.append(msg)
         if msg.get_type() == "BALANCE_STATE" and msg.time_usec == n * STEP_US:
             break
+    else:
+        raise AssertionError(f"sample {n}: {MAX_FRAMES_PER_STEP} frames and no BALANCE_STATE")
     return got
 
 
@@ -429,7 +428,7 @@ def eeprom_image(values: list[float], version: int = 1) -> bytes:
 def defaults(bench_target, firmware) -> dict[str, float]:
     """The firmware's default parameters, in table order (its PARAM_VALUE order), from a blank EEPROM."""
     if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
+        pytest.skip("needs the simavr target (--bench-target sim)")
     link, mav = _boot(firmware)
     with link:
         return mav.read_params()

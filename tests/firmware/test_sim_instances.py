@@ -15,13 +15,6 @@ from bench.testing.ptypair import SerialFront
 UPRIGHT = ((0, 0, 256), (0, 0, 0))
 
 
-@pytest.fixture
-def sim_firmware(bench_target, firmware):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-    return firmware
-
-
 def _hil_mav(link) -> Mav:
     mav = Mav(link)
     mav.wait_heartbeat()
@@ -79,10 +72,9 @@ def test_real_serial_path_through_a_test_pty_pair(sim_firmware):
         harness.stop()
 
 
-def test_firmware_built_for_115200_baud_boots_and_steps(bench_target):
+@pytest.mark.sim
+def test_firmware_built_for_115200_baud_boots_and_steps():
     """BAUD=115200 is a build option of the same firmware: its UART timing is simavr's at 115200."""
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
     from bench.sim.harness import build_firmware
 
     elf = build_firmware(115200)

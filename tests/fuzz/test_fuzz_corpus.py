@@ -62,7 +62,9 @@ def test_corpus_is_small_and_generated(tmp_path: Path):
     generated = {f.name: f.read_bytes() for f in tmp_path.glob("*.bin")}
     committed = {f.name: f.read_bytes() for f in files}
     differ = sorted(n for n in generated.keys() | committed.keys() if generated.get(n) != committed.get(n))
-    assert not differ, f"committed corpus differs from gen_corpus.py's output in {differ}: run make -C firmware/fuzz corpus"
+    assert not differ, (
+        f"committed corpus differs from gen_corpus.py's output in {differ}: run make -C firmware/fuzz corpus"
+    )
 
 
 def test_corpus_replays_clean(fuzzer: Path):

@@ -162,6 +162,20 @@ def test_pty_file_names_the_announced_pty(start_harness, tmp_path):
 def test_help_lists_the_options(simavr_build):
     result = subprocess.run([str(HARNESS), "--help"], capture_output=True, text=True, timeout=5)
     assert result.returncode == 0
-    for option in ("--firmware", "--mcu", "--freq", "--pty-file", "--stats", "--step-log",
-                   "--eeprom", "--free-run", "--max-cycles", "--profile", "--exact-stack", "--spin-us", "--imu", "--imu-reset"):
+    for option in (
+        "--firmware",
+        "--mcu",
+        "--freq",
+        "--pty-file",
+        "--stats",
+        "--step-log",
+        "--eeprom",
+        "--free-run",
+        "--max-cycles",
+        "--profile",
+        "--exact-stack",
+        "--spin-us",
+        "--imu",
+        "--imu-reset",
+    ):
         assert option in result.stdout, f"--help does not mention {option}"

@@ -29,7 +29,9 @@ def test_burst_from_avr_arrives_complete_and_in_order(start_harness):
     length = 8192
     port.write(burst_command(length))
     got = read_exactly(port, length)
-    assert got == burst_pattern(length), "AVR->host burst without newline: " + first_difference(got, burst_pattern(length))
+    assert got == burst_pattern(length), "AVR->host burst without newline: " + first_difference(
+        got, burst_pattern(length)
+    )
     port.timeout = 0.2
     assert port.read(1) == b"", "the burst was followed by extra bytes"
 

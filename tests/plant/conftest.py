@@ -1,17 +1,10 @@
-"""Fixtures for the plant tests; the repository root goes first on sys.path."""
+"""Fixtures for the plant tests."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-if str(REPO_ROOT) not in sys.path:
-    sys.path.insert(0, str(REPO_ROOT))  # the package, not this directory named plant
-
-import plant  # noqa: E402
+import plant
 
 
 @pytest.fixture(params=["seed", "hobby"])

@@ -28,13 +28,13 @@ def linear_pendulum_matrices(robot: plant.Robot, motor_damping_nm_s_per_rad: flo
     """
     r = robot.wheel_radius_m
     m_chassis = robot.chassis_mass_kg
-    l = robot.chassis_com_height_m
+    com_m = robot.chassis_com_height_m
     j_wheel = robot.wheel_inertia_axial_kg_m2 + robot.gear_ratio**2 * robot.motor_rotor_inertia_kg_m2
-    mass = np.array([[2 * robot.wheel_mass_kg + 2 * j_wheel / r**2 + m_chassis, m_chassis * l],
-                     [m_chassis * l, robot.chassis_inertia_yy_kg_m2 + m_chassis * l**2]])
+    mass = np.array([[2 * robot.wheel_mass_kg + 2 * j_wheel / r**2 + m_chassis, m_chassis * com_m],
+                     [m_chassis * com_m, robot.chassis_inertia_yy_kg_m2 + m_chassis * com_m**2]])
     c = 2 * motor_damping_nm_s_per_rad
     damping = c * np.array([[1 / r**2, -1 / r], [-1 / r, 1.0]])
-    stiffness = np.array([[0.0, 0.0], [0.0, -m_chassis * GRAVITY_M_S2 * l]])
+    stiffness = np.array([[0.0, 0.0], [0.0, -m_chassis * GRAVITY_M_S2 * com_m]])
     return mass, damping, stiffness
 
 

@@ -50,22 +50,25 @@ def _errors(internal_step_s: float | None, reseat: bool = True) -> tuple[float, 
 def test_default_step_converges_to_the_fine_reference():
     pitch_error_deg, force_error = _errors(None)
     swing_deg = math.degrees(np.ptp(_trajectory(REFERENCE_STEP_S)[0]))
-    print(f"\ndefault {plant.DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms vs 0.1 ms: max pitch error "
-          f"{pitch_error_deg:.4f} deg over a {swing_deg:.1f} deg swing, max IMU specific-force error {force_error:.4f} m/s^2")
+    print(
+        f"\ndefault {plant.DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms vs 0.1 ms: max pitch error "
+        f"{pitch_error_deg:.4f} deg over a {swing_deg:.1f} deg swing, "
+        f"max IMU specific-force error {force_error:.4f} m/s^2"
+    )
     assert pitch_error_deg < 0.03 and force_error < 0.15, (
         f"default internal step: pitch error {pitch_error_deg:.4f} deg (bound 0.03), "
         f"IMU error {force_error:.4f} m/s^2 (bound 0.15) against the 0.1 ms reference")
 
 
 def test_default_step_beats_one_millisecond_without_reseating():
-    """The former default (1 ms, the integrator carried across PWM changes) is worse on both counts."""
+    """1 ms with the integrator carried across PWM changes is worse on both counts than the default."""
     pitch_deg, force = _errors(None)
-    former_pitch_deg, former_force = _errors(1e-3, reseat=False)
-    print(f"\n1 ms without re-seating: {former_pitch_deg:.4f} deg, {former_force:.4f} m/s^2; "
+    unseated_pitch_deg, unseated_force = _errors(1e-3, reseat=False)
+    print(f"\n1 ms without re-seating: {unseated_pitch_deg:.4f} deg, {unseated_force:.4f} m/s^2; "
           f"default: {pitch_deg:.4f} deg, {force:.4f} m/s^2")
-    assert pitch_deg < former_pitch_deg / 5 and force < former_force, (
+    assert pitch_deg < unseated_pitch_deg / 5 and force < unseated_force, (
         f"default ({pitch_deg:.4f} deg, {force:.4f} m/s^2) not clearly better than 1 ms without re-seating "
-        f"({former_pitch_deg:.4f} deg, {former_force:.4f} m/s^2)")
+        f"({unseated_pitch_deg:.4f} deg, {unseated_force:.4f} m/s^2)")
 
 
 @pytest.mark.parametrize("reseat,lowest_ratio,highest_ratio", [(True, 3.0, 6.0), (False, 1.5, 2.5)])

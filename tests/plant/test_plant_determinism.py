@@ -21,7 +21,9 @@ def test_same_seed_gives_bit_identical_results():
 def test_different_seed_gives_different_imu_noise():
     first, second = _ride(11), _ride(12)
     assert [r.imu for r in first[1:]] != [r.imu for r in second[1:]], "seeds 11 and 12 produced the same IMU samples"
-    assert [r.truth for r in first[1:]] == [r.truth for r in second[1:]], "the seed must only affect the sensors, not the physics"
+    assert [r.truth for r in first[1:]] == [r.truth for r in second[1:]], (
+        "the seed must only affect the sensors, not the physics"
+    )
 
 
 def test_reset_replays_the_same_run():

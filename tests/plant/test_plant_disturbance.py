@@ -59,7 +59,9 @@ def test_penalty_contact_follows_ideal_rolling_in_a_gentle_drive(name):
         p = plant.Plant(robot, seed=0, contact=contact, initial_state=plant.InitialState(pitch_rad=0.01))
         ends[contact] = run(p, 20, 20, 0.3)[-1].truth
     assert ends["penalty"].pitch_rad == pytest.approx(ends["rolling"].pitch_rad, rel=0.05, abs=1e-3), (
-        f"{name}: penalty contact pitch {ends['penalty'].pitch_rad:.4f} rad vs rolling {ends['rolling'].pitch_rad:.4f} rad")
+        f"{name}: penalty contact pitch {ends['penalty'].pitch_rad:.4f} rad "
+        f"vs rolling {ends['rolling'].pitch_rad:.4f} rad"
+    )
     assert ends["penalty"].x_m == pytest.approx(ends["rolling"].x_m, rel=0.05, abs=1e-3), (
         f"{name}: penalty contact x {ends['penalty'].x_m:.4f} m vs rolling {ends['rolling'].x_m:.4f} m")
 
@@ -79,6 +81,9 @@ def test_pitch_zero_on_a_slope_means_no_lean_seen_by_the_accelerometer(seed_robo
     p = plant.Plant(seed_robot, seed=0, slope_rad=0.15, contact="stand", imu_noise_scale=0.0, imu_bias_scale=0.0,
                     initial_state=start)
     ax, _, az = p.truth().accel_true_m_s2
-    assert math.atan2(-ax, az) == pytest.approx(0.0, abs=1e-9) and p.truth().pitch_rad == pytest.approx(0.0, abs=1e-12), (
+    assert math.atan2(-ax, az) == pytest.approx(0.0, abs=1e-9) and p.truth().pitch_rad == pytest.approx(
+        0.0, abs=1e-12
+    ), (
         f"yaw {yaw_rad} rad on a slope: pitch {p.truth().pitch_rad:.2e} rad but the accelerometer angle is "
-        f"{math.atan2(-ax, az):.2e} rad")
+        f"{math.atan2(-ax, az):.2e} rad"
+    )

@@ -73,7 +73,9 @@ def test_readings_saturate_at_the_sensor_range(seed_robot):
 
 
 def _leaning_on_stand(robot: plant.Robot, pitch_rad: float) -> np.ndarray:
-    p = plant.Plant(robot, seed=2, contact="stand", imu_bias_scale=0.0, initial_state=plant.InitialState(pitch_rad=pitch_rad))
+    p = plant.Plant(
+        robot, seed=2, contact="stand", imu_bias_scale=0.0, initial_state=plant.InitialState(pitch_rad=pitch_rad)
+    )
     return _samples(p, 100).mean(axis=0)
 
 

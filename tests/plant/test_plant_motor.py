@@ -30,7 +30,8 @@ def test_no_load_speed_matches_supply_over_back_emf_constant(robot):
     final = _spin_up(robot, 20 * _time_constant_s(robot), 0.01)[-1].truth
     expected = robot.supply_voltage_v / (robot.motor_ke_v_s_per_rad * robot.gear_ratio)
     assert final.wheel_speed_left_rad_s == pytest.approx(expected, rel=1e-4), (
-        f"{robot.name}: no-load wheel speed {final.wheel_speed_left_rad_s:.4f} rad/s, V / (ke N) = {expected:.4f} rad/s")
+        f"{robot.name}: no-load wheel speed {final.wheel_speed_left_rad_s:.4f} rad/s, V / (ke N) = {expected:.4f} rad/s"
+    )
 
 
 def test_stall_torque_from_spin_up_matches_kt_v_over_r(robot):
@@ -79,7 +80,9 @@ def test_open_circuit_motor_neither_drives_nor_brakes(seed_robot):
     p = plant.Plant(_frictionless(seed_robot), seed=0, contact="stand", motor_circuit="open")
     final = run(p, 255, 255, 0.2)[-1].truth
     assert final.wheel_speed_left_rad_s == pytest.approx(0.0, abs=1e-9) and final.motor_current_left_a == 0.0, (
-        f"open circuit: wheel speed {final.wheel_speed_left_rad_s} rad/s and current {final.motor_current_left_a} A must be 0")
+        f"open circuit: wheel speed {final.wheel_speed_left_rad_s} rad/s "
+        f"and current {final.motor_current_left_a} A must be 0"
+    )
 
 
 def test_opening_the_circuit_mid_spin_up_leaves_the_wheel_coasting(robot):

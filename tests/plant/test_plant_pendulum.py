@@ -11,22 +11,31 @@ from plant_helpers import GRAVITY_M_S2, fitted_growth_rate, unstable_eigenvalue
 import plant
 
 START_PITCH_RAD = 1e-4
+END_PITCH_RAD = 0.03
+MAX_FALL_STEPS = 2000      # 20 s of control periods: a robot that has not fallen by then has no fall rate
 
 
 def _fall_rate(robot: plant.Robot, circuit: str) -> float:
     p = plant.Plant(robot, seed=0, motor_circuit=circuit, initial_state=plant.InitialState(pitch_rad=START_PITCH_RAD))
     times, pitches = [], []
-    while abs(p.truth().pitch_rad) < 0.03:
+    for _ in range(MAX_FALL_STEPS):
+        if abs(p.truth().pitch_rad) >= END_PITCH_RAD:
+            break
         result = p.step(0, 0)
         times.append(result.truth.time_s)
         pitches.append(result.truth.pitch_rad)
+    assert abs(p.truth().pitch_rad) >= END_PITCH_RAD, (
+        f"{robot.name} ({circuit} circuit) still within {END_PITCH_RAD} rad of upright after {MAX_FALL_STEPS} steps")
     return fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
 
 
 def test_open_circuit_fall_rate_matches_analytic_eigenvalue(robot):
     expected = unstable_eigenvalue(robot, robot.gearbox_viscous_friction_nm_s_per_rad)
     measured = _fall_rate(robot, "open")
-    print(f"{robot.name} open circuit: fitted {measured:.4f}/s, analytic {expected:.4f}/s, error {measured / expected - 1:+.2e}")
+    print(
+        f"{robot.name} open circuit: fitted {measured:.4f}/s, analytic {expected:.4f}/s, "
+        f"error {measured / expected - 1:+.2e}"
+    )
     assert measured == pytest.approx(expected, rel=0.01), (
         f"{robot.name}: open-circuit fall rate {measured:.4f}/s, analytic pendulum {expected:.4f}/s")
 
@@ -35,7 +44,10 @@ def test_shorted_motor_fall_rate_matches_analytic_eigenvalue_with_back_emf(robot
     back_emf = robot.gear_ratio**2 * robot.motor_kt_nm_per_a * robot.motor_ke_v_s_per_rad / robot.motor_resistance_ohm
     expected = unstable_eigenvalue(robot, back_emf + robot.gearbox_viscous_friction_nm_s_per_rad)
     measured = _fall_rate(robot, "driven")
-    print(f"{robot.name} shorted (PWM 0): fitted {measured:.4f}/s, analytic {expected:.4f}/s, error {measured / expected - 1:+.2e}")
+    print(
+        f"{robot.name} shorted (PWM 0): fitted {measured:.4f}/s, analytic {expected:.4f}/s, "
+        f"error {measured / expected - 1:+.2e}"
+    )
     assert measured == pytest.approx(expected, rel=0.01), (
         f"{robot.name}: shorted (PWM 0) fall rate {measured:.4f}/s, analytic with motor damping {expected:.4f}/s")
 

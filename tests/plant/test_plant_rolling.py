@@ -46,7 +46,9 @@ def test_opposite_pwm_turns_in_place(robot):
     _, end = _driven(robot, 80, -80)
     assert math.hypot(end.x_m, end.y_m) < GEOMETRY_TOLERANCE_M, (
         f"{robot.name}: opposite PWM should spin about the axle midpoint, it moved to ({end.x_m:.2e}, {end.y_m:.2e}) m")
-    assert end.yaw_rad < -0.05, f"{robot.name}: left forward / right back must turn right (yaw < 0), got {end.yaw_rad:.4f} rad"
+    assert end.yaw_rad < -0.05, (
+        f"{robot.name}: left forward / right back must turn right (yaw < 0), got {end.yaw_rad:.4f} rad"
+    )
 
 
 def test_yaw_rate_follows_wheel_speed_difference(robot):

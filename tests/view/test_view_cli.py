@@ -20,20 +20,15 @@ VIEW_DURATION_S = 2.0
 SERVE_WAIT_S = 20.0
 
 
-@pytest.fixture
-def sim_only(bench_target):
-    if not bench_target.is_sim:
-        pytest.skip("needs the simavr target")
-
-
-def test_bench_view_records_a_tlog_that_pymavlink_decodes(sim_only, firmware, tmp_path, monkeypatch):
+@pytest.mark.sim
+def test_bench_view_records_a_tlog_that_pymavlink_decodes(firmware, tmp_path, monkeypatch, pymavlink_dialect):
     record, rrd = tmp_path / "view.tlog", tmp_path / "view.rrd"
     done = subprocess.run([*BENCH, "view", "--target", "sim", "--firmware", str(firmware), "--record", str(record),
                            "--rrd", str(rrd), "--duration", str(VIEW_DURATION_S)],
                           capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, f"bench view failed: {done.stderr}"
     monkeypatch.setenv("MAVLINK20", "1")
-    log = mavutil.mavlink_connection(str(record), dialect="balancebot")
+    log = mavutil.mavlink_connection(str(record), dialect=pymavlink_dialect)
     kinds = []
     while (msg := log.recv_match()) is not None:
         kinds.append(msg.get_type())
