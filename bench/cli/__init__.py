@@ -25,7 +25,7 @@ import argparse
 import sys
 
 from bench.cli import boot, perf, replay, ride, view
-from bench.cli.common import EXIT_ERROR, _Parser
+from bench.cli.common import EXIT_ERROR, BenchParser
 from bench.errors import BenchError
 
 SUBCOMMANDS = (ride, boot, view, replay, perf)
@@ -33,7 +33,7 @@ SUBCOMMANDS = (ride, boot, view, replay, perf)
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the `bench` command."""
-    parser = _Parser(prog="bench", description="balancebot HIL bench")
+    parser = BenchParser(prog="bench", description="balancebot HIL bench")
     sub = parser.add_subparsers(dest="command", required=True)
     for module in SUBCOMMANDS:
         module.add_parser(sub)

@@ -21,7 +21,7 @@ class OptionError(BenchError):
     """Options that make sense alone but not together, or an output the bench cannot write."""
 
 
-class _Parser(argparse.ArgumentParser):
+class BenchParser(argparse.ArgumentParser):
     """argparse whose usage errors are the bench's one line: `bench: ...` on stderr, exit status 2."""
 
     def error(self, message: str):

@@ -59,7 +59,7 @@ def add_parser(sub) -> None:
     perf.add_argument("--robot", default="seed")
     perf.add_argument("--baud", type=_baud, default=DEFAULT_BAUD)
     perf.add_argument("--replay-minutes", type=float, default=10.0, help="length of the .rrd replay (default 10)")
-    perf.add_argument("--suite", action="store_true", help="also time tests/hil with 1 and 2 xdist workers")
+    perf.add_argument("--suite", action="store_true", help="also time tests/closed_loop with 1 and 2 xdist workers")
     perf.add_argument("--skip-firmware", action="store_true", help="no cycle or size tables")
     perf.add_argument("--skip-replay", action="store_true", help="no replay figures")
     perf.add_argument("--json", action="store_true", help="print one JSON object")

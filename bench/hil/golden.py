@@ -1,4 +1,4 @@
-"""Golden recordings: a ride per key scenario in tests/golden/, and the first divergence from one.
+"""Golden recordings: a ride per key scenario in tests/closed_loop/golden/, and the first divergence from one.
 
     python -m bench.hil.golden update   # ride each golden scenario again and store its tlog
     python -m bench.hil.golden check    # ride each one and report the first divergence, if any

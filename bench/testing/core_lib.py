@@ -153,7 +153,7 @@ def load() -> C.CDLL:
     for i, cls in enumerate(ABI):
         assert lib.core_abi_sizeof(i) == C.sizeof(cls), (
             f"ctypes mirror {cls.__name__} is {C.sizeof(cls)} bytes, C says {lib.core_abi_sizeof(i)}: "
-            "update tests/host/host_core.py")
+            "update bench/testing/core_lib.py")
     return lib
 
 

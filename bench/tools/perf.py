@@ -34,6 +34,7 @@ from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader, TlogWriter
 from bench.sim import SimHarness, SimLink, build_firmware
 from bench.target import open_target
+from bench.tools.elf import build_sizes, symbol_address
 
 CPU_HZ = 16_000_000
 SIMAVR_BITS_PER_BYTE = 11   # simavr's UART times 8N1 as 11 bits a byte; a real one takes 10
@@ -238,33 +239,6 @@ def _exchange(mav: Mav, time_us: int, accel, gyro):
     return mav.recv_match(["BALANCE_STATE"], 2.0)
 
 
-def symbol_address(elf: Path, name: str) -> int:
-    """Data address of a symbol of the ELF (avr-nm); KeyError if absent."""
-    out = subprocess.run(["avr-nm", str(elf)], capture_output=True, text=True, check=True).stdout
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[2] == name:
-            return int(parts[0], 16) & 0xFFFF
-    raise KeyError(f"symbol {name} not in {elf}")
-
-
-def section_sizes(elf: Path) -> dict[str, int]:
-    """Bytes per section of the ELF (avr-size -A)."""
-    out = subprocess.run(["avr-size", "-A", str(elf)], capture_output=True, text=True, check=True).stdout
-    sizes = {}
-    for line in out.splitlines():
-        parts = line.split()
-        if len(parts) >= 2 and parts[0].startswith(".") and parts[1].isdigit():
-            sizes[parts[0]] = int(parts[1])
-    return sizes
-
-
-def build_sizes(elf: Path) -> dict[str, int]:
-    """Flash (text + data) and static RAM (data + bss) of a build, in bytes."""
-    sizes = section_sizes(elf)
-    return {"flash": sizes[".text"] + sizes.get(".data", 0), "static_ram": sizes.get(".data", 0) + sizes.get(".bss", 0)}
-
-
 def filter_cycles(elf: Path) -> dict[str, dict]:
     """Median and worst busy cycles per step and the stack left free, for every FILTER_CASES entry."""
     end_of_bss = symbol_address(elf, "_end")
@@ -278,7 +252,7 @@ def filter_cycles(elf: Path) -> dict[str, dict]:
 
 
 # -- 4. the suite with xdist -----------------------------------------------------------
-def suite_seconds(workers: int, paths: tuple[str, ...] = ("tests/hil",)) -> float:
+def suite_seconds(workers: int, paths: tuple[str, ...] = ("tests/closed_loop",)) -> float:
     """Wall seconds of pytest on paths with this many xdist workers; RuntimeError if it fails."""
     started = time.perf_counter()
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-n", str(workers), *paths],
@@ -351,7 +325,7 @@ def run(args: argparse.Namespace) -> dict:
             out["replay"] = _replay_report(record, Path(tmp), args.replay_minutes, args.baud, loop.steps)
     if args.suite:
         one, two = suite_seconds(1), suite_seconds(2)
-        out["suite"] = {"paths": "tests/hil", "one_worker_s": one, "two_workers_s": two, "speedup": one / two}
+        out["suite"] = {"paths": "tests/closed_loop", "one_worker_s": one, "two_workers_s": two, "speedup": one / two}
     return out
 
 

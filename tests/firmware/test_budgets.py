@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import pytest
 
-from bench.tools.perf import build_sizes, hil_step_stats, symbol_address
+from bench.tools.elf import build_sizes, symbol_address
+from bench.tools.perf import hil_step_stats
 
 CPU_HZ = 16_000_000
 PERIOD_CYCLES = CPU_HZ // 100          # the 10 ms control period

@@ -16,7 +16,7 @@ from bench.sim import SimHarness, SimLink
 STEP_US = 10_000
 MESSAGES_PER_S_MAX = 2000               # normal mode sends RAW_IMU and BALANCE_STATE at TELEM_HZ, far below
 AT_REST = (0, 0, 256, 0, 0, 0)         # ax, ay, az (ADXL345, 256 counts/g), gx, gy, gz
-ENKF16_BUDGET = 64_000                 # tests/sim/test_budgets.py: 40 % of the period
+ENKF16_BUDGET = 64_000                 # tests/firmware/test_budgets.py: 40 % of the period
 SECONDS = 2.5                          # covers two HEARTBEATs with their stack scan
 
 
