@@ -1,6 +1,6 @@
 """A screenshot of the rerun web viewer showing a ride, for the README (docs/viewer.png).
 
-    .venv/bin/python scripts/viewer_screenshot.py [--tlog FILE.tlog | --duration S] [--out PNG] [--timeout S] [--full-ui]
+    ./dev screenshot [--tlog FILE.tlog | --duration S] [--out PNG] [--timeout S] [--full-ui]
 
 Without --tlog a short ride is recorded first (`bench ride --duration 6`). The tlog is
 replayed into the web viewer as fast as it goes (`bench replay --serve --speed 0`: bench
@@ -49,7 +49,7 @@ CHROMIUM_ARGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ig
 PANELS_PUT_AWAY = (("blueprint", "hidden"), ("selection", "hidden"), ("time", "collapsed"))
 
 # What a rendered ride looks like, counted over the whole screenshot: pixels within a few
-# levels of two of the plots' series colours (bench/viewer.py's SERIES: filter estimate and
+# levels of two of the plots' series colours (bench/view/fields.py's SERIES: filter estimate and
 # bias in orange, accelerometer and gyro in blue; a legend alone has a few dozen), and
 # pixels of the robot's blue-grey platform, shaded (the viewer's own greys are neutral).
 SERIES_MARKERS = {"orange series (filter estimate, bias)": (255, 140, 0),
@@ -195,7 +195,7 @@ class ReplayServer:
                 return found.group(1)
         raise ScreenshotError(f"bench replay printed no viewer URL within {timeout_s:g} s")
 
-    def __enter__(self) -> "ReplayServer":
+    def __enter__(self) -> ReplayServer:
         return self
 
     def __exit__(self, *exc) -> None:

@@ -6,9 +6,7 @@ import math
 import os
 from pathlib import Path
 
-from bench.cli.options import baud as _baud
-from bench.cli.options import number as _number
-from bench.cli.options import port as _port
+from bench.cli.options import baud as _baud, number as _number, port as _port
 from bench.errors import BenchError
 from bench.hil.scenario import PARAM_VALUES, param_ok
 from bench.link import DEFAULT_BAUD

@@ -4,8 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from bench.cli.options import baud as _baud
-from bench.cli.options import duration as _duration
+from bench.cli.options import baud as _baud, duration as _duration
 from bench.link import DEFAULT_BAUD
 from bench.tools.perf import CPU_HZ, run
 

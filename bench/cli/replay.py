@@ -12,8 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bench.cli.common import OptionError, add_viewer_options, check_outputs, output_from_args, parse_set, wants_viewer
-from bench.cli.options import baud as _baud
-from bench.cli.options import number as _number
+from bench.cli.options import baud as _baud, number as _number
 from bench.hil.replay import ReplayError, ReplayReport, replay_into
 from bench.link import DEFAULT_BAUD
 from bench.mavlink.tlog import TlogReader

@@ -16,9 +16,7 @@ from bench.cli.common import (
     parse_set,
     wants_viewer,
 )
-from bench.cli.options import duration as _duration
-from bench.cli.options import seed as _seed
-from bench.cli.options import spin_us as _spin_us
+from bench.cli.options import duration as _duration, seed as _seed, spin_us as _spin_us
 from bench.hil.ride import RideSpec, run_ride
 from bench.hil.runner import WARMUP_S
 from bench.hil.scenario import load_scenario

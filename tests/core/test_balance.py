@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 from bench.testing.core_lib import Balance, BalanceOut, Enkf, ImuRaw, KalmanState, kparams
-from bench.testing.reference import FloatPid, SeedKalman
-from bench.testing.reference import KalmanParams as RefK
-from bench.testing.reference import PidParams as RefPid
+from bench.testing.reference import FloatPid, KalmanParams as RefK, PidParams as RefPid, SeedKalman
 
 TILT, SATURATED, BAD_DT, NONFINITE, RESET, OFF, BAD_PARAM = 0x01, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40
 DPS = 14.375

@@ -132,8 +132,7 @@ def test_member_count_outside_range_refused(core, n):
 def test_matches_float32_reference_bit_for_bit(core, n):
     """bench/reference.py's Enkf is enkf.c operation for operation (tolerance 0 ulp), including a
     change of dt and of Q half-way (the rescale path)."""
-    from bench.testing.reference import Enkf as RefEnkf
-    from bench.testing.reference import KalmanParams as RefParams
+    from bench.testing.reference import Enkf as RefEnkf, KalmanParams as RefParams
     _, accel, gyro = tilt_run(steps=240, seed=8)
     e, p = Enkf(), kparams()
     core.enkf_init(C.byref(e), n, 31337)

@@ -9,8 +9,7 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from bench.testing.core_lib import KalmanState, kparams
-from bench.testing.reference import KalmanParams as RefParams
-from bench.testing.reference import SeedKalman, TextbookKalman, seed_dt
+from bench.testing.reference import KalmanParams as RefParams, SeedKalman, TextbookKalman, seed_dt
 from bench.testing.signals import tilt_run
 
 

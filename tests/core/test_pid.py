@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from bench.testing.core_lib import PidParams, PidState
-from bench.testing.reference import FloatPid, SeedIntPid
-from bench.testing.reference import PidParams as RefPid
+from bench.testing.reference import FloatPid, PidParams as RefPid, SeedIntPid
 
 PID_OK, PID_SATURATED, PID_NONFINITE = 0, 1, 2
 
