@@ -19,6 +19,9 @@
 #define flash_read_word(addr) pgm_read_word(addr)                 /* uint16_t from flash address */
 #define flash_memcpy(dst, src, n) memcpy_P((dst), (src), (n))     /* n bytes flash -> RAM */
 #define flash_strncmp(ram, fl, n) strncmp_P((ram), (fl), (n))     /* RAM string vs flash string */
+#define flash_strcpy(dst, fl) strcpy_P((dst), (fl))               /* flash string -> RAM */
+#define flash_strncpy(dst, fl, n) strncpy_P((dst), (fl), (n))     /* flash string -> RAM, n bytes */
+#define FLASH_STR(text) PSTR(text)                                /* a string literal in flash */
 #else
 #define FLASH_TABLE
 #define flash_read_float(addr) (*(const float *)(addr))
@@ -26,6 +29,9 @@
 #define flash_read_word(addr) (*(const uint16_t *)(addr))
 #define flash_memcpy(dst, src, n) memcpy((dst), (src), (n))
 #define flash_strncmp(ram, fl, n) strncmp((ram), (fl), (n))
+#define flash_strcpy(dst, fl) strcpy((dst), (fl))
+#define flash_strncpy(dst, fl, n) strncpy((dst), (fl), (n))
+#define FLASH_STR(text) (text)
 #endif
 
 #endif /* FLASH_H */

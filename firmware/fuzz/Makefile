@@ -29,11 +29,13 @@ CXX_FLAGS := $(FLAGS) -std=gnu++11 -fno-exceptions
 FIRMWARE  := -include host/fw_ram.h   # the firmware's variables: its RAM, reset at boot
 LDFLAGS   := $(SANITIZE) -Wl,--wrap=balance_step -Wl,--wrap=pid_step -lm
 
-# Shipped code, compiled as it is (link_host.cpp includes link.cpp); the host stand-ins that
-# run in the firmware's RAM; the checks and the driver.
+# Shipped code, compiled as it is; the host stand-ins that run in the firmware's RAM (the
+# host backend of hal.h, the UART's transmitter, the RX interrupt's fast path); the checks
+# and the driver.
 SHIPPED_C   := $(filter-out ../core/core_abi.c,$(wildcard ../core/*.c)) ../src/crc_table.c
-SHIPPED_CXX := ../src/app.cpp ../src/telemetry.cpp link_host.cpp
-STANDIN_CXX := hal_host.cpp uart_host.cpp
+SHIPPED_CXX := $(addprefix ../src/,app.cpp mode_hil.cpp mode_normal.cpp param_store.cpp telemetry.cpp \
+                 link.cpp link_rx.cpp)
+STANDIN_CXX := hal_host.cpp uart_host.cpp link_host.cpp
 HARNESS     := host.c checks.c fuzz_target.cpp
 
 obj = $(addprefix $(BUILD)/obj/,$(notdir $(addsuffix .o,$(1))))

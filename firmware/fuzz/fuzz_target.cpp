@@ -8,11 +8,9 @@
  * pid_step (only finite values go in and come out). */
 #include <math.h>
 #include <setjmp.h>
-#include <avr/interrupt.h>
-
 #include "app.h"
 #include "checks.h"
-#include "hal_host.h"
+#include "hal.h"
 #include "host.h"
 
 extern "C" {
@@ -40,7 +38,7 @@ static void run_firmware(void)
         check_reboot(host_wire_reboot());
     }
     host_ram_reset();
-    sei(); /* the Arduino core's init() ends with sei() */
+    hal_irq_on(); /* the Arduino core's init() ends with sei() */
     app_setup();
     while (!host_wire_finished()) {
         app_loop();
@@ -68,7 +66,7 @@ static void step_output_check(const balance_out_t *out)
 
 uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out)
 {
-    if (hal_backend() != HAL_BACKEND_HIL) {
+    if (!host_hil_selected()) {
         host_fail("control step outside HIL mode (this bench's normal mode has no IMU)");
     }
     check_step(raw, host_wire_pos());

@@ -4,23 +4,20 @@
  * dropped, the clock is the wire's (host.c), sleeping takes the next interrupt. Its own
  * variables are part of the firmware's RAM (fw_ram.h): a reboot resets them. */
 #include <string.h>
-#include <avr/interrupt.h>
 
-#include "hal_host.h"
 #include "checks.h"
+#include "hal.h"
 #include "host.h"
-#include "link.h"
 
-#define HOST_I2C_ERR_NACK 2   /* Wire's endTransmission: address not acknowledged */
-#define HOST_STACK_FREE 600   /* bytes, a plausible figure: the host has no AVR stack */
+#define HOST_I2C_ERR_NACK 2 /* Wire's endTransmission: address not acknowledged */
+#define HOST_STACK_FREE 600 /* bytes, a plausible figure: the host has no AVR stack */
 
-volatile uint8_t host_sreg;   /* 0 at reset: interrupts off until the Arduino init's sei */
-volatile uint8_t host_gpior0;
-volatile uint8_t host_ucsr0b;
+volatile bool host_irq_enabled; /* off at reset: interrupts stay off until the Arduino init's sei */
 
 static hal_backend_t backend = HAL_BACKEND_AVR;
 static imu_raw_t hil_sample;
 static bool tick_held;
+static uint8_t step_mark; /* GPIOR0 on the chip */
 
 /* The one place a motor command goes: it must be a PWM the driver can take, and with no
  * IMU (normal mode here) nothing but 0. */
@@ -49,9 +46,9 @@ void hal_select(hal_backend_t which)
     }
 }
 
-hal_backend_t hal_backend(void)
+bool host_hil_selected(void)
 {
-    return backend;
+    return backend == HAL_BACKEND_HIL;
 }
 
 uint8_t hal_imu_begin(void)
@@ -94,6 +91,11 @@ uint32_t hal_time_ms(void)
     return (uint32_t)(host_chip_us() / 1000u);
 }
 
+uint8_t hal_ticks(void)
+{
+    return (uint8_t)host_ticks();
+}
+
 void hal_hold_clock_tick(bool hold)
 {
     if (backend == HAL_BACKEND_HIL) {
@@ -108,6 +110,16 @@ void hal_step_timer_start(void)
 uint16_t hal_step_timer_us(void)
 {
     return 0; /* the host runs a step in no chip time */
+}
+
+void hal_step_mark(uint8_t mark)
+{
+    step_mark = mark;
+}
+
+bool hal_step_window_open(void)
+{
+    return step_mark == HAL_MARK_OPEN;
 }
 
 /* An EEPROM access must stay inside the chip's 1 KB. */
@@ -130,41 +142,30 @@ void hal_eeprom_write(uint16_t addr, const void *src, uint16_t n)
     memcpy(&host_eeprom[addr], src, n);
 }
 
-void hal_sleep_cli(void)
+void hal_irq_off(void)
 {
-    if (host_sreg & _BV(SREG_I)) {
-        host_fail("hal_sleep_cli called with interrupts enabled");
+    host_irq_enabled = false;
+}
+
+void hal_irq_on(void)
+{
+    host_irq_enabled = true;
+}
+
+/* The next interrupt: a received byte, else a clock tick (unless it is held). */
+void hal_sleep(void)
+{
+    if (host_irq_enabled) {
+        host_fail("hal_sleep called with interrupts enabled");
     }
-    sei();
+    host_irq_enabled = true;
     host_interrupt(!tick_held);
-    cli();
 }
 
-uint8_t hal_ticks(void)
+/* The host clock moves only at interrupts: each pass takes the next byte or tick. */
+void hal_busy_wait(void)
 {
-    return (uint8_t)host_ticks();
-}
-
-/* As hal_avr.cpp's: sleep until a received frame waits or the millis tick has advanced
- * (hal_idle never runs with the tick held, so the tick count is the clock's). */
-void hal_idle(void)
-{
-    uint8_t tick = (uint8_t)host_ticks();
-    cli();
-    while (!link_rx_waiting() && (uint8_t)host_ticks() == tick) {
-        sei();
-        host_interrupt(!tick_held);
-        cli();
-    }
-    sei();
-}
-
-/* The host clock moves only at interrupts: the wait ends at the next byte or tick, as
- * hal_idle's (the AVR's awake last stretch has no host counterpart). */
-void hal_idle_until_us(uint32_t wake_us)
-{
-    (void)wake_us;
-    hal_idle();
+    host_interrupt(!tick_held);
 }
 
 uint16_t hal_stack_free(void)

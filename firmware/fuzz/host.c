@@ -6,7 +6,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <avr/io.h>
 
 #include "host.h"
 
@@ -66,9 +65,9 @@ static void deliver_byte(void)
     uint64_t due_ns = last_byte_ns + BYTE_NS;
     wire_ns = due_ns > wire_ns ? due_ns : wire_ns;
     last_byte_ns = wire_ns;
-    host_sreg = (uint8_t)(host_sreg & ~_BV(SREG_I));
+    host_irq_enabled = false;
     host_usart_rx(wire_data[wire_pos++]);
-    host_sreg = (uint8_t)(host_sreg | _BV(SREG_I));
+    host_irq_enabled = true;
 }
 
 /* The next Timer0 overflow after now, on the chip's clock. */
@@ -94,7 +93,7 @@ void host_interrupt(bool tick_enabled)
 
 void host_rx_during_main(void)
 {
-    for (int n = 0; n < HOST_RX_PER_SEND && wire_pos < wire_size && (host_sreg & _BV(SREG_I)); n++) {
+    for (int n = 0; n < HOST_RX_PER_SEND && wire_pos < wire_size && host_irq_enabled; n++) {
         deliver_byte();
     }
 }
@@ -102,7 +101,7 @@ void host_rx_during_main(void)
 void host_wait_byte_time(void)
 {
     wire_ns += BYTE_NS;
-    if (wire_pos < wire_size && (host_sreg & _BV(SREG_I)) && last_byte_ns + BYTE_NS <= wire_ns) {
+    if (wire_pos < wire_size && host_irq_enabled && last_byte_ns + BYTE_NS <= wire_ns) {
         deliver_byte();
     }
 }

@@ -21,6 +21,11 @@ void uart_begin(uint32_t baud_bps)
     (void)baud_bps;
 }
 
+void uart_tx_start(void)
+{
+    /* the host sends queued bytes at its interrupt points (host_uart_drain, uart_tx_reserve) */
+}
+
 /* Queued bytes must stay within the last reservation (uart_tx_put does not check room). */
 static void reservation_check(void)
 {

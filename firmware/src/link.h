@@ -1,11 +1,13 @@
-/* link_: the MAVLink link on UART0. Receives frames (framed in the RX interrupt) and
- * hands each decoded message to the app_on_* hooks (app.h); telemetry.h holds the
- * senders, which frame their messages with link_send. */
+/* link_: the MAVLink link on UART0. It delivers each received message, decoded, to
+ * whoever asks (link_next: the application owns the message switch) and frames what the
+ * senders (telemetry.h) hand to link_send. */
 #ifndef LINK_H
 #define LINK_H
 
-#include <stdint.h>
 #include <stdbool.h>
+#include <stdint.h>
+
+#include "mavlink_config.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -14,23 +16,53 @@ extern "C" {
 #define LINK_SYSTEM_ID 1
 #define LINK_COMPONENT_ID 1 /* MAV_COMP_ID_AUTOPILOT1 */
 
+/* The messages the link receives; any other is dropped as an error. */
+typedef enum {
+    LINK_MSG_HIL_IMU,
+    LINK_MSG_PARAM_REQUEST_READ,
+    LINK_MSG_PARAM_REQUEST_LIST,
+    LINK_MSG_PARAM_SET,
+    LINK_MSG_COMMAND_LONG,
+    LINK_MSG_COUNT
+} link_msg_id_t;
+
+/* One received message: which it is, its sender, and its payload as mavgen's packed
+ * struct (zero-extended, as mavgen's decoders do for MAVLink v2's trimmed payloads). */
+typedef struct {
+    uint8_t id; /* link_msg_id_t */
+    uint8_t sysid;
+    uint8_t compid;
+    union {
+        mavlink_balance_hil_imu_t hil_imu;
+        mavlink_param_request_read_t param_request_read;
+        mavlink_param_request_list_t param_request_list;
+        mavlink_param_set_t param_set;
+        mavlink_command_long_t command_long;
+    } payload;
+} link_msg_t;
+
 /* Open UART0 at baud_bps (8N1; 1,000,000 is exact at 16 MHz with U2X). */
 void link_begin(uint32_t baud_bps);
-/* Dispatch every received frame waiting; a frame already started is waited for (asleep)
- * until complete or about 20 ms without a byte. */
-void link_poll(void);
-/* True while a received frame waits for link_poll (hal_idle does not sleep then). */
-bool link_rx_waiting(void);
-/* True while a frame has been started but not completed. */
-bool link_frame_in_progress(void);
+/* The oldest received message into *msg, or false when none waits; a frame already
+ * started is waited for (asleep) until complete or about 20 ms without a byte. Every true
+ * must be followed by link_done before the next call. */
+bool link_next(link_msg_t *msg);
+/* The message from link_next is handled: its cycle window closes as a control step when
+ * stepped is true (else it is discarded) and its room in the receive ring is freed. */
+void link_done(bool stepped);
+/* Sleep until a received frame waits or the millis tick (1.024 ms) advances. */
+void link_idle(void);
+/* Wait until wake_us (hal_time_us, us) or until a frame waits: asleep while a tick
+ * comes first, awake for the last tick. */
+void link_idle_until_us(uint32_t wake_us);
 /* Send one MAVLink v2 frame (unsigned): payload is mavgen's packed struct of message
  * msgid, payload_bytes long (the full length; trailing zeros are cut as mavgen's sender
  * cuts them), checksummed with its crc_extra. The frame must fit in the TX buffer
  * (payload_bytes + 12 < UART_TX_BUFFER_BYTES); waits while the buffer lacks the room. */
 void link_send(uint32_t msgid, const void *payload, uint8_t payload_bytes, uint8_t crc_extra);
-/* Frames dropped since boot: bad CRC, unknown id, overlong or bad flags. */
+/* Frames dropped since boot: bad CRC, unknown id, overlong or bad flags. Interrupts on. */
 uint16_t link_rx_errors(void);
-/* Good frames dropped since boot because the receive ring was full (the main loop behind). */
+/* Good frames dropped since boot because the receive ring was full (the main loop behind). Interrupts on. */
 uint16_t link_rx_overruns(void);
 
 #ifdef __cplusplus

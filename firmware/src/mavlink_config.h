@@ -21,16 +21,16 @@
 /* Table-driven CRC (crc_table.c, 512 bytes of flash): about 15 cycles a byte instead of
  * some 35 for checksum.h's shift form, on every byte received and sent. */
 #define HAVE_CRC_ACCUMULATE
-#include <avr/pgmspace.h>
+#include "flash.h" /* core: the table lives in flash on the AVR */
 #ifdef __cplusplus
-extern "C" const uint16_t mavlink_crc_table[256] PROGMEM;
+extern "C" const uint16_t mavlink_crc_table[256] FLASH_TABLE;
 #else
-extern const uint16_t mavlink_crc_table[256] PROGMEM;
+extern const uint16_t mavlink_crc_table[256] FLASH_TABLE;
 #endif
 /* Accumulate one byte into a CRC-16/MCRF4XX (same result as checksum.h's version). */
 static inline __attribute__((always_inline)) void crc_accumulate(uint8_t data, uint16_t *crc_accum)
 {
-    *crc_accum = (uint16_t)((*crc_accum >> 8) ^ pgm_read_word(&mavlink_crc_table[(uint8_t)(data ^ *crc_accum)]));
+    *crc_accum = (uint16_t)((*crc_accum >> 8) ^ flash_read_word(&mavlink_crc_table[(uint8_t)(data ^ *crc_accum)]));
 }
 
 #include "mavlink_types.h"

@@ -1,7 +1,7 @@
 /* telemetry_: MAVLink senders. Each fills mavgen's packed payload struct (its memory is
  * the little-endian wire payload) and hands it to link_send(), the lean finalizer. */
 #include <string.h>
-#include <avr/pgmspace.h>
+#include "flash.h"
 
 #include "mavlink_config.h"
 #include "link.h"
@@ -58,7 +58,7 @@ void telemetry_statustext(uint8_t severity, const char *text)
 void telemetry_statustext_P(uint8_t severity, const char *text_in_flash)
 {
     mavlink_statustext_t m;
-    strncpy_P(m.text, text_in_flash, sizeof(m.text));
+    flash_strncpy(m.text, text_in_flash, sizeof(m.text));
     statustext_send(&m, severity);
 }
 

@@ -16,7 +16,7 @@ void telemetry_heartbeat(uint8_t base_mode, uint32_t custom_mode, uint8_t system
 void telemetry_param_value(const char *name, float value, uint8_t type, uint16_t count, uint16_t index);
 /* STATUSTEXT with a MAV_SEVERITY; text longer than 50 characters is cut. */
 void telemetry_statustext(uint8_t severity, const char *text);
-/* STATUSTEXT from a string in flash (PSTR), so message texts cost no SRAM. */
+/* STATUSTEXT from a string in flash (FLASH_STR), so message texts cost no SRAM. */
 void telemetry_statustext_P(uint8_t severity, const char *text_in_flash);
 /* COMMAND_ACK of command with a MAV_RESULT, to the system that sent it. */
 void telemetry_command_ack(uint16_t command, uint8_t result, uint8_t target_system, uint8_t target_component);

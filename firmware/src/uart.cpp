@@ -1,4 +1,4 @@
-/* uart_: UART0 set-up and transmitter (see uart.h; the receive interrupt is in link.cpp).
+/* uart_: UART0 set-up and transmitter (see uart.h; the receive interrupt is in link_rx_avr.cpp).
  * Registers of the ATmega328P datasheet, section 20. */
 #include <avr/interrupt.h>
 #include <avr/io.h>
@@ -9,6 +9,9 @@
 extern "C" const uint16_t mavlink_crc_table[256] PROGMEM; /* crc_table.c */
 
 #define TX_MASK (UART_TX_BUFFER_BYTES - 1)
+/* UCSR0B with the receiver and its interrupt on, and the UDRE interrupt off or on. */
+#define UART_UCSR0B_TX_IDLE (_BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0))
+#define UART_UCSR0B_TX_BUSY (UART_UCSR0B_TX_IDLE | _BV(UDRIE0))
 
 volatile uint8_t uart_tx_buf[UART_TX_BUFFER_BYTES];
 volatile uint8_t uart_tx_head; /* written by uart_tx_put */
@@ -63,6 +66,11 @@ ISR(USART_UDRE_vect, ISR_NAKED)
           [mask] "M"(TX_MASK), [idle] "M"(UART_UCSR0B_TX_IDLE));
 }
 
+void uart_tx_start(void)
+{
+    UCSR0B = UART_UCSR0B_TX_BUSY; /* a plain store: no read-modify-write to race the ISR */
+}
+
 void uart_tx_reserve(uint8_t n_bytes)
 {
     while ((uint8_t)((uart_tx_tail - uart_tx_head - 1) & TX_MASK) < n_bytes) {
@@ -70,7 +78,7 @@ void uart_tx_reserve(uint8_t n_bytes)
     }
 }
 
-/* The send loop in assembly: 31 cycles a byte (gcc's took 36), which also leaves fewer
+/* The send loop in assembly: 31 cycles a byte (gcc's own loop takes 36), which also leaves fewer
  * UDRE interrupts inside a control step. Per byte: queue it and publish the new head
  * (so the interrupt can send it at once), then crc = (crc >> 8) ^ table[crc ^ byte]. */
 uint16_t uart_tx_put_crc(const uint8_t *src, uint8_t n_bytes, uint16_t crc)

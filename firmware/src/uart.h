@@ -1,5 +1,5 @@
 /* uart_: UART0 set-up and its interrupt-driven transmitter, for the MAVLink link
- * (the receive interrupt is the link's framer, in link.cpp).
+ * (the receive interrupt is the link's framer, in link_rx_avr.cpp).
  *
  * Lean on purpose: a byte costs about 80 cycles to queue (with its CRC) and send,
  * against some 300 through Arduino's HardwareSerial (virtual calls, pointer-indirect
@@ -10,9 +10,8 @@
 #ifndef UART_H
 #define UART_H
 
-#include <stdint.h>
 #include <stdbool.h>
-#include <avr/io.h>
+#include <stdint.h>
 
 #ifdef __cplusplus
 extern "C" {
@@ -20,18 +19,16 @@ extern "C" {
 
 #define UART_TX_BUFFER_BYTES 128 /* a power of two; a frame must be shorter */
 
-/* UCSR0B with the receiver and its interrupt on, and the UDRE interrupt off or on. */
-#define UART_UCSR0B_TX_IDLE (_BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0))
-#define UART_UCSR0B_TX_BUSY (UART_UCSR0B_TX_IDLE | _BV(UDRIE0))
-
 /* Start UART0 at baud_bps, 8N1, with U2X (1,000,000 and 115,200 baud from 16 MHz); the
- * receiver and its interrupt (USART_RX_vect, defined by the link) are enabled. */
+ * receiver and its interrupt (USART_RX_vect, link_rx_avr.cpp) are enabled. */
 void uart_begin(uint32_t baud_bps);
 /* Wait until n_bytes fit in the TX buffer (n_bytes < UART_TX_BUFFER_BYTES). */
 void uart_tx_reserve(uint8_t n_bytes);
 /* Queue n_bytes (at least 1) from src into room uart_tx_reserve() made, folding each into
  * crc, MAVLink's CRC-16/MCRF4XX (crc_table.c); returns the new CRC. */
 uint16_t uart_tx_put_crc(const uint8_t *src, uint8_t n_bytes, uint16_t crc);
+/* Let the transmitter's interrupt send what is queued (it stops itself when the ring is empty). */
+void uart_tx_start(void);
 
 /* The TX ring, shared with the UDRE interrupt: main writes head, the interrupt tail. */
 extern volatile uint8_t uart_tx_buf[UART_TX_BUFFER_BYTES];
@@ -44,7 +41,7 @@ static inline __attribute__((always_inline)) void uart_tx_put(uint8_t byte)
     uint8_t head = uart_tx_head;
     uart_tx_buf[head] = byte;
     uart_tx_head = (uint8_t)((head + 1) & (UART_TX_BUFFER_BYTES - 1));
-    UCSR0B = UART_UCSR0B_TX_BUSY; /* a plain store: no read-modify-write to race the ISR */
+    uart_tx_start();
 }
 
 #ifdef __cplusplus

@@ -18,6 +18,9 @@ extern "C" {
 #define HOST_RX_PER_SEND 4      /* bytes that may arrive while the main loop builds one frame */
 
 extern uint8_t host_eeprom[HOST_EEPROM_BYTES];
+/* The CPU's global interrupt enable (SREG's I bit): off at reset, until the Arduino init
+ * turns it on; the host delivers an interrupt only while it is on (hal_host.cpp). */
+extern volatile bool host_irq_enabled;
 
 /* Start a new input: data[0..size) will arrive on the UART; the clock restarts at 0 us. */
 void host_wire_begin(const uint8_t *data, size_t size);
@@ -40,7 +43,9 @@ void host_rx_during_main(void);
 /* The main loop waits one byte time (for TX room): a byte may arrive meanwhile. */
 void host_wait_byte_time(void);
 
-/* The RX interrupt (link_host.cpp): USART_RX_vect's fast path in C, or link.cpp's C framer. */
+/* True while the HIL backend is selected (hal_host.cpp). */
+bool host_hil_selected(void);
+/* The RX interrupt (link_host.cpp): USART_RX_vect's fast path in C, or link_rx.cpp's C framer. */
 void host_usart_rx(uint8_t byte);
 /* Stand-in for the UDRE interrupts of a sleeping CPU (uart_host.cpp): every queued TX byte leaves. */
 void host_uart_drain(void);
