@@ -11,31 +11,31 @@
 #define STEP_MARK_DISCARD 0xFF
 
 typedef struct avrstats {
-	uint64_t steps;             /* completed steps (non-zero write, then a zero write) */
-	uint64_t max_step_cycles;   /* longest completed step, cycles */
-	uint64_t last_step_cycles;  /* most recent completed step, cycles */
-	uint64_t step_start_cycle;  /* cycle of the OUT that opened the current step */
-	uint64_t step_start_busy;   /* busy cycles (not asleep) when the current step opened */
-	uint64_t sleep_cycles;      /* cycles the AVR spent asleep, since start */
+	uint64_t steps;                 /* completed steps (non-zero write, then a zero write) */
+	uint64_t max_step_cycles;       /* longest completed step, cycles */
+	uint64_t last_step_cycles;      /* most recent completed step, cycles */
+	uint64_t step_start_cycle;      /* cycle of the OUT that opened the current step */
+	uint64_t step_start_busy;       /* busy cycles (not asleep) when the current step opened */
+	uint64_t sleep_cycles;          /* cycles the AVR spent asleep, since start */
 	uint64_t max_step_busy_cycles;  /* most busy cycles in one completed step */
 	uint64_t last_step_busy_cycles; /* busy cycles of the most recent completed step */
-	uint8_t step_value;         /* the non-zero value that opened it */
-	int in_step;                /* a step is open */
-	uint16_t min_sp;            /* lowest stack pointer seen since start (across resets) */
-	int sp_sampled;             /* SP is sampled after every instruction (else min_sp is null in JSON) */
-	uint16_t ramend;            /* last SRAM address (0x8FF on the ATmega328P) */
-	FILE *step_log;             /* "start_cycle cycles value busy_cycles" per step, or NULL */
-	uint64_t start_ns;          /* monotonic time the emulation started */
+	uint8_t step_value;             /* the non-zero value that opened it */
+	int in_step;                    /* a step is open */
+	uint16_t min_sp;                /* lowest stack pointer seen since start (across resets) */
+	int sp_sampled;                 /* SP is sampled after every instruction (else min_sp is null in JSON) */
+	uint16_t ramend;                /* last SRAM address (0x8FF on the ATmega328P) */
+	FILE *step_log;                 /* "start_cycle cycles value busy_cycles" per step, or NULL */
+	uint64_t start_ns;              /* monotonic time the emulation started */
 } avrstats_t;
 
 /* Extra figures the harness owns, copied into the JSON report. */
 typedef struct avrstats_extra {
-	uint64_t cycles;            /* emulated cycles so far */
-	uint64_t now_ns;            /* monotonic time of the report */
-	uint64_t bytes_to_host;     /* AVR -> pty bytes delivered */
-	uint64_t bytes_to_avr;      /* pty -> AVR bytes received */
-	uint64_t resets;            /* SIGUSR2 resets so far */
-	unsigned motor_duty_max;    /* largest motor PWM duty (0..255) seen on the board's pins */
+	uint64_t cycles;         /* emulated cycles so far */
+	uint64_t now_ns;         /* monotonic time of the report */
+	uint64_t bytes_to_host;  /* AVR -> pty bytes delivered */
+	uint64_t bytes_to_avr;   /* pty -> AVR bytes received */
+	uint64_t resets;         /* SIGUSR2 resets so far */
+	unsigned motor_duty_max; /* largest motor PWM duty (0..255) seen on the board's pins */
 } avrstats_extra_t;
 
 /* Initialises the counters; step_log_path may be NULL; returns 0 or -1 (message on stderr). */
@@ -58,8 +58,7 @@ void stats_close(avrstats_t *st);
 static inline void stats_sample_sp(avrstats_t *st, const avr_t *avr, avr_flashaddr_t pc_before)
 {
 	uint16_t sp = (uint16_t)(avr->data[R_SPL] | (avr->data[R_SPH] << 8));
-	if (sp < st->min_sp)
-		stats_new_low_sp(st, avr, sp, pc_before);
+	if (sp < st->min_sp) stats_new_low_sp(st, avr, sp, pc_before);
 }
 
 #endif

@@ -18,18 +18,14 @@ static void bq_compact(bytequeue_t *q)
 /* Makes room for extra more bytes at the tail; returns 0 or -1 (out of memory). */
 static int bq_reserve(bytequeue_t *q, size_t extra)
 {
-	if (q->capacity - q->tail >= extra)
-		return 0;
-	if (q->head > 0)
-		bq_compact(q);
-	if (q->capacity - q->tail >= extra)
-		return 0;
+	if (q->capacity - q->tail >= extra) return 0;
+	if (q->head > 0) bq_compact(q);
+	if (q->capacity - q->tail >= extra) return 0;
 	size_t capacity = q->capacity ? q->capacity : BQ_MIN_CAPACITY;
 	while (capacity - q->tail < extra)
 		capacity *= 2;
 	uint8_t *data = realloc(q->data, capacity);
-	if (!data)
-		return -1;
+	if (!data) return -1;
 	q->data = data;
 	q->capacity = capacity;
 	return 0;
@@ -37,8 +33,7 @@ static int bq_reserve(bytequeue_t *q, size_t extra)
 
 int bq_push(bytequeue_t *q, const uint8_t *bytes, size_t len)
 {
-	if (bq_reserve(q, len) < 0)
-		return -1;
+	if (bq_reserve(q, len) < 0) return -1;
 	memcpy(q->data + q->tail, bytes, len);
 	q->tail += len;
 	return 0;
@@ -47,8 +42,7 @@ int bq_push(bytequeue_t *q, const uint8_t *bytes, size_t len)
 void bq_consume(bytequeue_t *q, size_t len)
 {
 	q->head += len;
-	if (q->head == q->tail)
-		q->head = q->tail = 0;
+	if (q->head == q->tail) q->head = q->tail = 0;
 }
 
 void bq_clear(bytequeue_t *q)

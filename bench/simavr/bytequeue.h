@@ -15,9 +15,15 @@ typedef struct bytequeue {
 /* Appends len bytes; returns 0, or -1 when memory runs out (queue unchanged). */
 int bq_push(bytequeue_t *q, const uint8_t *bytes, size_t len);
 /* Number of queued bytes. */
-static inline size_t bq_len(const bytequeue_t *q) { return q->tail - q->head; }
+static inline size_t bq_len(const bytequeue_t *q)
+{
+	return q->tail - q->head;
+}
 /* Pointer to the oldest queued byte (valid for bq_len bytes until the next push). */
-static inline const uint8_t *bq_peek(const bytequeue_t *q) { return q->data + q->head; }
+static inline const uint8_t *bq_peek(const bytequeue_t *q)
+{
+	return q->data + q->head;
+}
 /* Drops the len oldest bytes (len <= bq_len). */
 void bq_consume(bytequeue_t *q, size_t len);
 /* Drops everything queued. */

@@ -36,11 +36,11 @@
 #define PROG "balancebot-simavr"
 
 enum exit_code {
-	EXIT_OK = 0,               /* signal, pty closed by the bench, or --max-cycles reached */
-	EXIT_RUNTIME = 1,          /* I/O failure while running (stats, EEPROM, memory) */
-	EXIT_USAGE = 2,            /* bad option, unreadable or non-AVR firmware, setup failure */
-	EXIT_FW_CRASHED = 3,       /* simavr stopped a crashed firmware (cpu_Crashed) */
-	EXIT_FW_DONE = 4,          /* the firmware slept with interrupts off (cpu_Done) */
+	EXIT_OK = 0,         /* signal, pty closed by the bench, or --max-cycles reached */
+	EXIT_RUNTIME = 1,    /* I/O failure while running (stats, EEPROM, memory) */
+	EXIT_USAGE = 2,      /* bad option, unreadable or non-AVR firmware, setup failure */
+	EXIT_FW_CRASHED = 3, /* simavr stopped a crashed firmware (cpu_Crashed) */
+	EXIT_FW_DONE = 4,    /* the firmware slept with interrupts off (cpu_Done) */
 };
 
 /* Cycles between pty/signal polls while the AVR executes (about 50 us of wall time). */
@@ -66,58 +66,58 @@ enum exit_code {
 #define LOCKSTEP_GRACE_NS (500ull * 1000 * 1000)
 /* The Nano board's motor PWM pins (firmware/core/board_nano.h): D9 = PB1 = OC1A (left),
  * D10 = PB2 = OC1B (right). Data-space addresses of the registers that drive them. */
-#define REG_DDRB   0x24
-#define REG_PORTB  0x25
-#define REG_TCCR1A 0x80
-#define REG_OCR1AL 0x88
-#define REG_OCR1BL 0x8A
-#define COM1A1_BIT 0x80
-#define COM1B1_BIT 0x20
+#define REG_DDRB      0x24
+#define REG_PORTB     0x25
+#define REG_TCCR1A    0x80
+#define REG_OCR1AL    0x88
+#define REG_OCR1BL    0x8A
+#define COM1A1_BIT    0x80
+#define COM1B1_BIT    0x20
 #define PIN_LEFT_PWM  0x02
 #define PIN_RIGHT_PWM 0x04
 
 typedef struct options {
-	const char *firmware;      /* --firmware ELF */
-	const char *mcu;           /* --mcu, default atmega328p */
-	uint32_t freq_hz;          /* --freq, default 16 MHz */
-	const char *pty_file;      /* --pty-file: gets the slave path */
-	const char *stats_file;    /* --stats: JSON at exit and on SIGUSR1 */
-	const char *step_log;      /* --step-log: one line per step */
-	const char *eeprom_file;   /* --eeprom: loaded at start, saved at exit */
-	int free_run;              /* --free-run: never wait while the AVR sleeps */
-	uint64_t max_cycles;       /* --max-cycles, 0 = unlimited */
-	const char *profile_file;  /* --profile: cycles per flash address at exit */
-	int exact_stack;           /* --exact-stack: one instruction per avr_run(), SP after each */
-	uint64_t spin_ns;          /* --spin-us: lockstep, poll this long for input before blocking */
-	int imu;                   /* --imu given: the combo IMU answers on the TWI bus */
-	imu_sample_t imu_sample;   /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
-	uint64_t imu_reset_us;     /* --imu-reset US[,CHIPS]: when its chips lose their setup */
-	int imu_reset_chips;       /* IMU_I2C_*; 0 when no reset is scheduled */
+	const char *firmware;     /* --firmware ELF */
+	const char *mcu;          /* --mcu, default atmega328p */
+	uint32_t freq_hz;         /* --freq, default 16 MHz */
+	const char *pty_file;     /* --pty-file: gets the slave path */
+	const char *stats_file;   /* --stats: JSON at exit and on SIGUSR1 */
+	const char *step_log;     /* --step-log: one line per step */
+	const char *eeprom_file;  /* --eeprom: loaded at start, saved at exit */
+	int free_run;             /* --free-run: never wait while the AVR sleeps */
+	uint64_t max_cycles;      /* --max-cycles, 0 = unlimited */
+	const char *profile_file; /* --profile: cycles per flash address at exit */
+	int exact_stack;          /* --exact-stack: one instruction per avr_run(), SP after each */
+	uint64_t spin_ns;         /* --spin-us: lockstep, poll this long for input before blocking */
+	int imu;                  /* --imu given: the combo IMU answers on the TWI bus */
+	imu_sample_t imu_sample;  /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
+	uint64_t imu_reset_us;    /* --imu-reset US[,CHIPS]: when its chips lose their setup */
+	int imu_reset_chips;      /* IMU_I2C_*; 0 when no reset is scheduled */
 } options_t;
 
 typedef struct harness {
 	options_t opt;
 	avr_t *avr;
-	avr_uart_t *uart;          /* UART0, read for its FIFO and TX state */
-	avr_irq_t *uart_input;     /* UART_IRQ_INPUT: bytes into the AVR */
-	int uart_accepting;        /* between XON and XOFF: input may be raised */
+	avr_uart_t *uart;      /* UART0, read for its FIFO and TX state */
+	avr_irq_t *uart_input; /* UART_IRQ_INPUT: bytes into the AVR */
+	int uart_accepting;    /* between XON and XOFF: input may be raised */
 	ptylink_t link;
 	avrstats_t stats;
-	imu_i2c_t imu;             /* --imu: ITG3200 + ADXL345 on TWI 0 */
+	imu_i2c_t imu; /* --imu: ITG3200 + ADXL345 on TWI 0 */
 	int signal_fd;
-	int exit_signal;           /* SIGTERM/SIGINT/SIGHUP received */
-	int dump_requested;        /* SIGUSR1 received */
-	int reset_requested;       /* SIGUSR2 received */
-	int out_of_memory;         /* a queue could not grow */
+	int exit_signal;     /* SIGTERM/SIGINT/SIGHUP received */
+	int dump_requested;  /* SIGUSR1 received */
+	int reset_requested; /* SIGUSR2 received */
+	int out_of_memory;   /* a queue could not grow */
 	uint64_t resets;
 	uint64_t next_service_cycle;
-	int64_t idle_debt_ns;      /* emulated time not yet matched by wall-time waiting */
-	uint64_t awake_since_ns;   /* wall time and AVR cycle at the end of the last sleep: */
-	avr_cycle_count_t awake_since_cycle;	/* the awake stretch since runs free, then is paid */
-	unsigned motor_duty_max;   /* largest duty (0..255) seen on either motor PWM pin */
-	int lockstep_silent;       /* the bench outwaited the lockstep grace: time runs on */
-	uint64_t *profile_cycles;  /* --profile: awake cycles per flash word (NULL when off) */
-	unsigned frame_left;       /* output bytes until the MAVLink v2 frame being sent ends (0: none) */
+	int64_t idle_debt_ns;                /* emulated time not yet matched by wall-time waiting */
+	uint64_t awake_since_ns;             /* wall time and AVR cycle at the end of the last sleep: */
+	avr_cycle_count_t awake_since_cycle; /* the awake stretch since runs free, then is paid */
+	unsigned motor_duty_max;             /* largest duty (0..255) seen on either motor PWM pin */
+	int lockstep_silent;                 /* the bench outwaited the lockstep grace: time runs on */
+	uint64_t *profile_cycles;            /* --profile: awake cycles per flash word (NULL when off) */
+	unsigned frame_left;                 /* output bytes until the MAVLink v2 frame being sent ends (0: none) */
 } harness_t;
 
 enum { WOKE_INPUT = 1, WOKE_SIGNAL = 2 };
@@ -170,8 +170,7 @@ static void strip_colours(const char *text, char *out, size_t size)
 		if (*p == '\033' && p[1] == '[') {
 			while (*p && *p != 'm')
 				p++;
-			if (!*p)
-				break;
+			if (!*p) break;
 			continue;
 		}
 		out[n++] = *p;
@@ -183,8 +182,7 @@ static void strip_colours(const char *text, char *out, size_t size)
 static void log_to_stderr(avr_t *avr, const int level, const char *format, va_list ap)
 {
 	(void)avr;
-	if (level > LOG_WARNING)
-		return;
+	if (level > LOG_WARNING) return;
 	char text[1024], clean[1024];
 	vsnprintf(text, sizeof(text), format, ap);
 	strip_colours(text, clean, sizeof(clean));
@@ -223,8 +221,7 @@ static int parse_u64(const char *text, uint64_t *value)
 	char *end;
 	errno = 0;
 	unsigned long long v = strtoull(text, &end, 10);
-	if (errno || end == text || *end || text[0] == '-')
-		return -1;
+	if (errno || end == text || *end || text[0] == '-') return -1;
 	*value = v;
 	return 0;
 }
@@ -233,8 +230,7 @@ static int parse_u64(const char *text, uint64_t *value)
 static int parse_freq(const char *text, uint32_t *freq_hz)
 {
 	uint64_t v;
-	if (parse_u64(text, &v) < 0 || v == 0 || v > UINT32_MAX)
-		return -1;
+	if (parse_u64(text, &v) < 0 || v == 0 || v > UINT32_MAX) return -1;
 	*freq_hz = (uint32_t)v;
 	return 0;
 }
@@ -243,8 +239,7 @@ static int parse_freq(const char *text, uint32_t *freq_hz)
 static int parse_spin_us(const char *text, uint64_t *spin_ns)
 {
 	uint64_t us;
-	if (parse_u64(text, &us) < 0 || us > 100000)
-		return -1;
+	if (parse_u64(text, &us) < 0 || us > 100000) return -1;
 	*spin_ns = us * 1000u;
 	return 0;
 }
@@ -254,7 +249,7 @@ static int parse_spin_us(const char *text, uint64_t *spin_ns)
 static int parse_imu(const char *text, options_t *opt)
 {
 	imu_sample_t *s = &opt->imu_sample;
-	int16_t *fields[] = { &s->ax, &s->ay, &s->az, &s->gx, &s->gy, &s->gz };
+	int16_t *fields[] = {&s->ax, &s->ay, &s->az, &s->gx, &s->gy, &s->gz};
 	const size_t count = sizeof(fields) / sizeof(fields[0]);
 	const char *p = text;
 	for (size_t i = 0; i < count; i++) {
@@ -262,7 +257,7 @@ static int parse_imu(const char *text, options_t *opt)
 		errno = 0;
 		long v = strtol(p, &end, 10);
 		if (errno || end == p || isspace((unsigned char)*p) || v < INT16_MIN || v > INT16_MAX ||
-				*end != (i + 1 < count ? ',' : '\0'))
+		    *end != (i + 1 < count ? ',' : '\0'))
 			return -1;
 		*fields[i] = (int16_t)v;
 		p = end + 1;
@@ -277,12 +272,10 @@ static int parse_imu_reset(const char *text, options_t *opt)
 	char when[32];
 	const char *comma = strchr(text, ',');
 	size_t length = comma ? (size_t)(comma - text) : strlen(text);
-	if (length == 0 || length >= sizeof(when))
-		return -1;
+	if (length == 0 || length >= sizeof(when)) return -1;
 	memcpy(when, text, length);
 	when[length] = '\0';
-	if (parse_u64(when, &opt->imu_reset_us) < 0 || opt->imu_reset_us > UINT64_MAX / 4000u)
-		return -1;
+	if (parse_u64(when, &opt->imu_reset_us) < 0 || opt->imu_reset_us > UINT64_MAX / 4000u) return -1;
 	if (!comma)
 		opt->imu_reset_chips = IMU_I2C_BOTH;
 	else if (!strcmp(comma + 1, "gyro"))
@@ -297,15 +290,24 @@ static int parse_imu_reset(const char *text, options_t *opt)
 /* Applies one long option; returns 0, or -1 after reporting a bad value. */
 static int apply_option(options_t *opt, const char *name, const char *value)
 {
-	if (!strcmp(name, "firmware")) opt->firmware = value;
-	else if (!strcmp(name, "mcu")) opt->mcu = value;
-	else if (!strcmp(name, "pty-file")) opt->pty_file = value;
-	else if (!strcmp(name, "stats")) opt->stats_file = value;
-	else if (!strcmp(name, "step-log")) opt->step_log = value;
-	else if (!strcmp(name, "eeprom")) opt->eeprom_file = value;
-	else if (!strcmp(name, "free-run")) opt->free_run = 1;
-	else if (!strcmp(name, "profile")) opt->profile_file = value;
-	else if (!strcmp(name, "exact-stack")) opt->exact_stack = 1;
+	if (!strcmp(name, "firmware"))
+		opt->firmware = value;
+	else if (!strcmp(name, "mcu"))
+		opt->mcu = value;
+	else if (!strcmp(name, "pty-file"))
+		opt->pty_file = value;
+	else if (!strcmp(name, "stats"))
+		opt->stats_file = value;
+	else if (!strcmp(name, "step-log"))
+		opt->step_log = value;
+	else if (!strcmp(name, "eeprom"))
+		opt->eeprom_file = value;
+	else if (!strcmp(name, "free-run"))
+		opt->free_run = 1;
+	else if (!strcmp(name, "profile"))
+		opt->profile_file = value;
+	else if (!strcmp(name, "exact-stack"))
+		opt->exact_stack = 1;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -317,11 +319,13 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		return -1;
 	} else if (!strcmp(name, "imu") && parse_imu(value, opt) < 0) {
 		report("--imu wants six raw counts AX,AY,AZ,GX,GY,GZ from -32768 to 32767 "
-				"such as 0,0,256,0,0,0, not '%s'", value);
+		       "such as 0,0,256,0,0,0, not '%s'",
+		       value);
 		return -1;
 	} else if (!strcmp(name, "imu-reset") && parse_imu_reset(value, opt) < 0) {
 		report("--imu-reset wants microseconds of AVR time, optionally ',gyro' or ',accel', "
-				"such as 1500000 or 1500000,gyro, not '%s'", value);
+		       "such as 1500000 or 1500000,gyro, not '%s'",
+		       value);
 		return -1;
 	}
 	return 0;
@@ -331,17 +335,16 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{ "firmware", required_argument, 0, 0 }, { "mcu", required_argument, 0, 0 },
-		{ "freq", required_argument, 0, 0 }, { "pty-file", required_argument, 0, 0 },
-		{ "stats", required_argument, 0, 0 }, { "step-log", required_argument, 0, 0 },
-		{ "eeprom", required_argument, 0, 0 }, { "free-run", no_argument, 0, 0 },
-		{ "max-cycles", required_argument, 0, 0 }, { "profile", required_argument, 0, 0 },
-		{ "exact-stack", no_argument, 0, 0 }, { "spin-us", required_argument, 0, 0 },
-		{ "imu", required_argument, 0, 0 }, { "imu-reset", required_argument, 0, 0 },
-		{ "help", no_argument, 0, 'h' },
-		{ 0, 0, 0, 0 },
+		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
 	};
-	*opt = (options_t){ .mcu = "atmega328p", .freq_hz = 16000000 };
+	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000};
 	int c, index;
 	opterr = 0;
 	while ((c = getopt_long(argc, argv, "h", longopts, &index)) != -1) {
@@ -353,8 +356,7 @@ static int parse_options(int argc, char **argv, options_t *opt)
 			report("unknown or incomplete option '%s' (see --help)", argv[optind - 1]);
 			return EXIT_USAGE;
 		}
-		if (apply_option(opt, longopts[index].name, optarg) < 0)
-			return EXIT_USAGE;
+		if (apply_option(opt, longopts[index].name, optarg) < 0) return EXIT_USAGE;
 	}
 	if (optind < argc) {
 		report("unexpected argument '%s' (the firmware goes after --firmware)", argv[optind]);
@@ -385,8 +387,8 @@ static int check_avr_elf(const char *path)
 		return -1;
 	}
 	if (header.e_ident[EI_CLASS] != ELFCLASS32 || header.e_machine != EM_AVR) {
-		report("firmware '%s' is an ELF for machine %u, not the AVR (%u): build it with avr-gcc",
-				path, header.e_machine, EM_AVR);
+		report("firmware '%s' is an ELF for machine %u, not the AVR (%u): build it with avr-gcc", path,
+		       header.e_machine, EM_AVR);
 		return -1;
 	}
 	return 0;
@@ -396,8 +398,7 @@ static int check_avr_elf(const char *path)
 static avr_t *load_firmware(const options_t *opt)
 {
 	static elf_firmware_t firmware;
-	if (check_avr_elf(opt->firmware) < 0 || elf_read_firmware(opt->firmware, &firmware) != 0)
-		return NULL;
+	if (check_avr_elf(opt->firmware) < 0 || elf_read_firmware(opt->firmware, &firmware) != 0) return NULL;
 	avr_t *avr = avr_make_mcu_by_name(opt->mcu);
 	if (!avr) {
 		report("simavr has no core named '%s' (try --mcu atmega328p)", opt->mcu);
@@ -405,14 +406,14 @@ static avr_t *load_firmware(const options_t *opt)
 	}
 	avr_init(avr);
 	if (firmware.flashsize == 0 || firmware.flashbase + firmware.flashsize > avr->flashend + 1) {
-		report("firmware '%s' has %u bytes of code; the %s holds 1..%u",
-				opt->firmware, firmware.flashsize, opt->mcu, avr->flashend + 1);
+		report("firmware '%s' has %u bytes of code; the %s holds 1..%u", opt->firmware, firmware.flashsize,
+		       opt->mcu, avr->flashend + 1);
 		return NULL;
 	}
 	if (firmware.mmcu[0] && strcmp(firmware.mmcu, opt->mcu) != 0)
 		report("note: the ELF's .mmcu section names '%s'; running it as --mcu %s", firmware.mmcu, opt->mcu);
 	avr_load_firmware(avr, &firmware);
-	avr->frequency = opt->freq_hz;	/* the command line wins over the ELF's .mmcu section */
+	avr->frequency = opt->freq_hz; /* the command line wins over the ELF's .mmcu section */
 	return avr;
 }
 
@@ -420,8 +421,7 @@ static avr_t *load_firmware(const options_t *opt)
 static avr_uart_t *find_uart0(avr_t *avr)
 {
 	for (avr_io_t *io = avr->io_port; io; io = io->next)
-		if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0')
-			return (avr_uart_t *)io;
+		if (io->kind && !strcmp(io->kind, "uart") && ((avr_uart_t *)io)->name == '0') return (avr_uart_t *)io;
 	return NULL;
 }
 
@@ -432,7 +432,7 @@ static void feed_uart(harness_t *h)
 	while (h->uart_accepting && bq_len(q)) {
 		uint8_t byte = *bq_peek(q);
 		bq_consume(q, 1);
-		avr_raise_irq(h->uart_input, byte);	/* may call on_uart_xoff before returning */
+		avr_raise_irq(h->uart_input, byte); /* may call on_uart_xoff before returning */
 	}
 }
 
@@ -442,11 +442,11 @@ static void feed_uart(harness_t *h)
 static int frame_ends(harness_t *h, uint8_t byte)
 {
 	if (h->frame_left == 0) {
-		h->frame_left = byte == 0xFD ? 0xFFFFu : 0;	/* a start: the length byte comes next */
+		h->frame_left = byte == 0xFD ? 0xFFFFu : 0; /* a start: the length byte comes next */
 		return 0;
 	}
 	if (h->frame_left == 0xFFFFu) {
-		h->frame_left = 12u + byte - 1u;	/* left after the length byte, unsigned frames */
+		h->frame_left = 12u + byte - 1u; /* left after the length byte, unsigned frames */
 		return 0;
 	}
 	return --h->frame_left == 0;
@@ -459,10 +459,8 @@ static void on_uart_output(avr_irq_t *irq, uint32_t value, void *param)
 	(void)irq;
 	harness_t *h = param;
 	uint8_t byte = (uint8_t)value;
-	if (bq_push(&h->link.to_host, &byte, 1) < 0)
-		h->out_of_memory = 1;
-	if (frame_ends(h, byte) && h->link.slave_open)
-		ptylink_flush(&h->link);
+	if (bq_push(&h->link.to_host, &byte, 1) < 0) h->out_of_memory = 1;
+	if (frame_ends(h, byte) && h->link.slave_open) ptylink_flush(&h->link);
 }
 
 /* UART_IRQ_OUT_XON: the receive FIFO is empty and reception enabled: feed it. */
@@ -478,8 +476,7 @@ static void on_uart_xon(avr_irq_t *irq, uint32_t value, void *param)
 	(void)value;
 	harness_t *h = param;
 	h->uart_accepting = 1;
-	if (!lockstep(h))
-		feed_uart(h);	/* in lockstep, input goes in only when the AVR waits for it */
+	if (!lockstep(h)) feed_uart(h); /* in lockstep, input goes in only when the AVR waits for it */
 }
 
 /* UART_IRQ_OUT_XOFF: 1 = the FIFO is full or reception got disabled: stop feeding. */
@@ -487,8 +484,7 @@ static void on_uart_xoff(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
 	harness_t *h = param;
-	if (value)
-		h->uart_accepting = 0;
+	if (value) h->uart_accepting = 0;
 }
 
 /* Write to GPIOR0: keep the value (the callback replaces the store) and time the step. */
@@ -528,10 +524,9 @@ static int read_eeprom_image(FILE *f, const harness_t *h, uint8_t *image, uint32
 {
 	struct stat st;
 	long file_bytes = fstat(fileno(f), &st) == 0 ? (long)st.st_size : -1;
-	if (file_bytes == (long)size && fread(image, 1, size, f) == size)
-		return 0;
-	report("--eeprom %s has %ld bytes, the %s's EEPROM has %u: delete the file to start erased",
-			h->opt.eeprom_file, file_bytes, h->opt.mcu, size);
+	if (file_bytes == (long)size && fread(image, 1, size, f) == size) return 0;
+	report("--eeprom %s has %ld bytes, the %s's EEPROM has %u: delete the file to start erased", h->opt.eeprom_file,
+	       file_bytes, h->opt.mcu, size);
 	return -1;
 }
 
@@ -540,8 +535,7 @@ static int eeprom_load(harness_t *h)
 {
 	uint32_t size = h->avr->e2end + 1;
 	FILE *f = fopen(h->opt.eeprom_file, "rb");
-	if (!f && errno == ENOENT)
-		return 0;	/* first run: EEPROM as after flashing (erased, plus the ELF's .eeprom) */
+	if (!f && errno == ENOENT) return 0; /* first run: EEPROM as after flashing (erased, plus the ELF's .eeprom) */
 	if (!f) {
 		report("cannot read --eeprom %s: %s", h->opt.eeprom_file, strerror(errno));
 		return -1;
@@ -549,8 +543,8 @@ static int eeprom_load(harness_t *h)
 	uint8_t *image = malloc(size);
 	int rc = image ? read_eeprom_image(f, h, image, size) : -1;
 	fclose(f);
-	if (rc == 0) {	/* simavr 1.6's EEPROM ioctls return -1 even on success: nothing to check */
-		avr_eeprom_desc_t desc = { .ee = image, .offset = 0, .size = size };
+	if (rc == 0) { /* simavr 1.6's EEPROM ioctls return -1 even on success: nothing to check */
+		avr_eeprom_desc_t desc = {.ee = image, .offset = 0, .size = size};
 		avr_ioctl(h->avr, AVR_IOCTL_EEPROM_SET, &desc);
 	}
 	free(image);
@@ -560,8 +554,8 @@ static int eeprom_load(harness_t *h)
 /* Saves the AVR's EEPROM into --eeprom FILE atomically; returns 0 or -1 (reported). */
 static int eeprom_save(harness_t *h)
 {
-	avr_eeprom_desc_t desc = { .ee = NULL, .offset = 0, .size = h->avr->e2end + 1 };
-	avr_ioctl(h->avr, AVR_IOCTL_EEPROM_GET, &desc);	/* returns -1 on success in 1.6 */
+	avr_eeprom_desc_t desc = {.ee = NULL, .offset = 0, .size = h->avr->e2end + 1};
+	avr_ioctl(h->avr, AVR_IOCTL_EEPROM_GET, &desc); /* returns -1 on success in 1.6 */
 	if (!desc.ee) {
 		report("cannot read the EEPROM back from simavr");
 		return -1;
@@ -580,15 +574,13 @@ static int open_signal_fd(void)
 {
 	sigset_t set;
 	sigemptyset(&set);
-	int handled[] = { SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2 };
+	int handled[] = {SIGTERM, SIGINT, SIGHUP, SIGUSR1, SIGUSR2};
 	for (size_t i = 0; i < sizeof(handled) / sizeof(handled[0]); i++)
 		sigaddset(&set, handled[i]);
 	signal(SIGPIPE, SIG_IGN);
 	int fd = -1;
-	if (sigprocmask(SIG_BLOCK, &set, NULL) == 0)
-		fd = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
-	if (fd < 0)
-		report("cannot set up signal handling: %s", strerror(errno));
+	if (sigprocmask(SIG_BLOCK, &set, NULL) == 0) fd = signalfd(-1, &set, SFD_NONBLOCK | SFD_CLOEXEC);
+	if (fd < 0) report("cannot set up signal handling: %s", strerror(errno));
 	return fd;
 }
 
@@ -609,11 +601,9 @@ static void take_signals(harness_t *h)
 /* Bounds a wait so that a closed slave and the client's open settle get rechecked. */
 static uint64_t bounded_wait_ns(const harness_t *h, uint64_t timeout_ns, uint64_t now)
 {
-	if (!h->link.slave_open && timeout_ns > CLOSED_SLAVE_WAIT_NS)
-		timeout_ns = CLOSED_SLAVE_WAIT_NS;
+	if (!h->link.slave_open && timeout_ns > CLOSED_SLAVE_WAIT_NS) timeout_ns = CLOSED_SLAVE_WAIT_NS;
 	uint64_t settle_ns = ptylink_settle_wait_ns(&h->link, now);
-	if (settle_ns && settle_ns < timeout_ns)
-		timeout_ns = settle_ns;
+	if (settle_ns && settle_ns < timeout_ns) timeout_ns = settle_ns;
 	return timeout_ns;
 }
 
@@ -622,22 +612,20 @@ static int io_wait(harness_t *h, uint64_t timeout_ns)
 {
 	uint64_t now = now_ns();
 	ptylink_check_open(&h->link, now);
-	ptylink_flush(&h->link);	/* output first: the host may be waiting for it */
+	ptylink_flush(&h->link); /* output first: the host may be waiting for it */
 	timeout_ns = bounded_wait_ns(h, timeout_ns, now);
-	struct pollfd fds[2] = { { .fd = h->signal_fd, .events = POLLIN } };
+	struct pollfd fds[2] = {{.fd = h->signal_fd, .events = POLLIN}};
 	int nfds = 1 + ptylink_pollfd(&h->link, &fds[1]);
-	struct timespec ts = { .tv_sec = (time_t)(timeout_ns / 1000000000u),
-			       .tv_nsec = (long)(timeout_ns % 1000000000u) };
+	struct timespec ts = {.tv_sec = (time_t)(timeout_ns / 1000000000u),
+			      .tv_nsec = (long)(timeout_ns % 1000000000u)};
 	uint64_t input_before = h->link.bytes_to_avr;
 	int woke = 0;
 	if (ppoll(fds, (nfds_t)nfds, &ts, NULL) > 0 && (fds[0].revents & POLLIN)) {
 		take_signals(h);
 		woke |= WOKE_SIGNAL;
 	}
-	if (nfds > 1 && fds[1].revents)
-		ptylink_handle(&h->link, fds[1].revents, now_ns());
-	if (h->link.bytes_to_avr != input_before || h->link.closed)
-		woke |= WOKE_INPUT;
+	if (nfds > 1 && fds[1].revents) ptylink_handle(&h->link, fds[1].revents, now_ns());
+	if (h->link.bytes_to_avr != input_before || h->link.closed) woke |= WOKE_INPUT;
 	return woke;
 }
 
@@ -665,8 +653,7 @@ static int uart_idle(const harness_t *h)
 
 static int waiting_for_host(const harness_t *h)
 {
-	if (h->uart_accepting && bq_len(&h->link.to_avr))
-		return 0;
+	if (h->uart_accepting && bq_len(&h->link.to_avr)) return 0;
 	return uart_idle(h);
 }
 
@@ -676,13 +663,11 @@ static int dump_stats(harness_t *h);
  * time is up. A blocking wait's wake-up costs this VM ~100 us a step (its idle vCPU halts). */
 static void spin_for_input(harness_t *h, uint64_t deadline)
 {
-	if (!h->opt.spin_ns || h->lockstep_silent)
-		return;
+	if (!h->opt.spin_ns || h->lockstep_silent) return;
 	uint64_t until = now_ns() + h->opt.spin_ns;
-	if (until > deadline)
-		until = deadline;
+	if (until > deadline) until = deadline;
 	while (!bq_len(&h->link.to_avr) && !h->exit_signal && !h->link.closed && !h->reset_requested &&
-			!h->dump_requested && now_ns() < until)
+	       !h->dump_requested && now_ns() < until)
 		io_wait(h, 0);
 }
 
@@ -697,16 +682,15 @@ static int lockstep_feed(harness_t *h, avr_cycle_count_t sleep_cycles)
 	spin_for_input(h, deadline);
 	while (!bq_len(&h->link.to_avr) && !h->exit_signal && !h->link.closed && !h->reset_requested) {
 		uint64_t now = now_ns();
-		if (now >= deadline)
-			break;
+		if (now >= deadline) break;
 		io_wait(h, deadline - now);
-		if (h->dump_requested) {	/* stats while the AVR waits: answer at once */
+		if (h->dump_requested) { /* stats while the AVR waits: answer at once */
 			h->dump_requested = 0;
 			dump_stats(h);
 		}
 	}
 	if (!bq_len(&h->link.to_avr) || !h->uart_accepting) {
-		h->lockstep_silent = 1;	/* until input comes, time runs at wall-clock pace */
+		h->lockstep_silent = 1; /* until input comes, time runs at wall-clock pace */
 		return 0;
 	}
 	h->lockstep_silent = 0;
@@ -726,8 +710,7 @@ static void pace_idle(harness_t *h, avr_cycle_count_t sleep_cycles)
 	int64_t waited_ns = (int64_t)(now_ns() - start);
 	if (!woke) {
 		h->idle_debt_ns = debt_ns - waited_ns;
-		if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS)
-			h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
+		if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS) h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
 		return;
 	}
 	/* Woken early: simavr adds the whole sleep to avr->cycle after we return, so take
@@ -737,7 +720,7 @@ static void pace_idle(harness_t *h, avr_cycle_count_t sleep_cycles)
 	h->avr->cycle -= taken_back;
 	h->stats.sleep_cycles -= taken_back;
 	h->idle_debt_ns = 0;
-	h->next_service_cycle = 0;	/* feed the input right after this avr_run() */
+	h->next_service_cycle = 0; /* feed the input right after this avr_run() */
 }
 
 /* Adds to the idle debt how far the awake stretch since the last sleep ran ahead of wall
@@ -745,36 +728,31 @@ static void pace_idle(harness_t *h, avr_cycle_count_t sleep_cycles)
  * next wait, so a firmware that waits awake does not run ahead of the clock on the wall. */
 static void add_awake_debt(harness_t *h)
 {
-	if (h->avr->cycle < h->awake_since_cycle)	/* an AVR reset restarted the count */
+	if (h->avr->cycle < h->awake_since_cycle) /* an AVR reset restarted the count */
 		return;
 	int64_t emulated_ns = cycles_to_ns(h->avr, h->avr->cycle - h->awake_since_cycle);
 	h->idle_debt_ns += emulated_ns - (int64_t)(now_ns() - h->awake_since_ns);
-	if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS)
-		h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
+	if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS) h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
 }
 
 /* One sleep of sleep_cycles: lockstep input, a paced wait, or free. */
 static void sleep_step(harness_t *h, avr_cycle_count_t sleep_cycles)
 {
-	if (lockstep(h) && uart_idle(h) && lockstep_feed(h, sleep_cycles))
-		return;
-	if (!waiting_for_host(h))
-		return;
+	if (lockstep(h) && uart_idle(h) && lockstep_feed(h, sleep_cycles)) return;
+	if (!waiting_for_host(h)) return;
 	h->idle_debt_ns += cycles_to_ns(h->avr, sleep_cycles);
-	if (h->idle_debt_ns >= IDLE_MIN_WAIT_NS)
-		pace_idle(h, sleep_cycles);
+	if (h->idle_debt_ns >= IDLE_MIN_WAIT_NS) pace_idle(h, sleep_cycles);
 }
 
 /* avr->sleep: called by avr_run() when the AVR sleeps for sleep_cycles (until its next timer). */
 static void on_avr_sleep(avr_t *avr, avr_cycle_count_t sleep_cycles)
 {
 	harness_t *h = g_harness;
-	h->stats.sleep_cycles += sleep_cycles + 1;	/* avr_run() adds 1 + sleep_cycles after we return */
-	if (h->opt.free_run)
-		return;
+	h->stats.sleep_cycles += sleep_cycles + 1; /* avr_run() adds 1 + sleep_cycles after we return */
+	if (h->opt.free_run) return;
 	add_awake_debt(h);
 	sleep_step(h, sleep_cycles);
-	h->awake_since_cycle = avr->cycle + sleep_cycles + 1;	/* what avr_run() makes of it */
+	h->awake_since_cycle = avr->cycle + sleep_cycles + 1; /* what avr_run() makes of it */
 	h->awake_since_ns = now_ns();
 }
 
@@ -784,8 +762,11 @@ static void on_avr_sleep(avr_t *avr, avr_cycle_count_t sleep_cycles)
 static avrstats_extra_t stats_extra(const harness_t *h)
 {
 	return (avrstats_extra_t){
-		.cycles = h->avr->cycle, .now_ns = now_ns(), .bytes_to_host = h->link.bytes_to_host,
-		.bytes_to_avr = h->link.bytes_to_avr, .resets = h->resets,
+		.cycles = h->avr->cycle,
+		.now_ns = now_ns(),
+		.bytes_to_host = h->link.bytes_to_host,
+		.bytes_to_avr = h->link.bytes_to_avr,
+		.resets = h->resets,
 		.motor_duty_max = h->motor_duty_max,
 	};
 }
@@ -794,11 +775,9 @@ static avrstats_extra_t stats_extra(const harness_t *h)
 static int dump_stats(harness_t *h)
 {
 	stats_flush(&h->stats);
-	if (!h->opt.stats_file)
-		return 0;
+	if (!h->opt.stats_file) return 0;
 	avrstats_extra_t extra = stats_extra(h);
-	if (stats_write_json(&h->stats, &extra, h->opt.stats_file) == 0)
-		return 0;
+	if (stats_write_json(&h->stats, &extra, h->opt.stats_file) == 0) return 0;
 	report("cannot write --stats %s: %s", h->opt.stats_file, strerror(errno));
 	return -1;
 }
@@ -807,7 +786,7 @@ static int dump_stats(harness_t *h)
 static void reset_avr(harness_t *h)
 {
 	avr_reset(h->avr);
-	h->uart_accepting = 0;	/* reception is off until the firmware enables it (XON) */
+	h->uart_accepting = 0; /* reception is off until the firmware enables it (XON) */
 	stats_step_abort(&h->stats);
 	h->resets++;
 }
@@ -822,8 +801,7 @@ static void wait_for_reader(harness_t *h)
 /* Duty (0..255) one PWM pin drives: its OCR1x while Timer1 drives it, else 255 or 0 from PORTB. */
 static unsigned pin_duty(const avr_t *avr, uint8_t com_bit, uint16_t ocr_addr, uint8_t pin)
 {
-	if (avr->data[REG_TCCR1A] & com_bit)
-		return avr->data[ocr_addr];
+	if (avr->data[REG_TCCR1A] & com_bit) return avr->data[ocr_addr];
 	return (avr->data[REG_DDRB] & avr->data[REG_PORTB] & pin) ? 255u : 0u;
 }
 
@@ -833,8 +811,7 @@ static void sample_motor_pins(harness_t *h)
 	unsigned left = pin_duty(h->avr, COM1A1_BIT, REG_OCR1AL, PIN_LEFT_PWM);
 	unsigned right = pin_duty(h->avr, COM1B1_BIT, REG_OCR1BL, PIN_RIGHT_PWM);
 	unsigned duty = left > right ? left : right;
-	if (duty > h->motor_duty_max)
-		h->motor_duty_max = duty;
+	if (duty > h->motor_duty_max) h->motor_duty_max = duty;
 }
 
 /* Polls the pty and signals, feeds the UART, acts on requests; runs every few thousand cycles. */
@@ -843,8 +820,7 @@ static void service(harness_t *h)
 	sample_motor_pins(h);
 	io_wait(h, 0);
 	wait_for_reader(h);
-	if (!lockstep(h))
-		feed_uart(h);
+	if (!lockstep(h)) feed_uart(h);
 	if (h->reset_requested) {
 		h->reset_requested = 0;
 		reset_avr(h);
@@ -854,8 +830,7 @@ static void service(harness_t *h)
 		dump_stats(h);
 	}
 	uint64_t next = h->avr->cycle + SERVICE_INTERVAL_CYCLES;
-	if (h->opt.max_cycles && next > h->opt.max_cycles)
-		next = h->opt.max_cycles;
+	if (h->opt.max_cycles && next > h->opt.max_cycles) next = h->opt.max_cycles;
 	h->next_service_cycle = next;
 }
 
@@ -863,7 +838,7 @@ static void service(harness_t *h)
 static int should_stop(const harness_t *h)
 {
 	return h->exit_signal || h->link.closed || h->out_of_memory ||
-		(h->opt.max_cycles && h->avr->cycle >= h->opt.max_cycles);
+	       (h->opt.max_cycles && h->avr->cycle >= h->opt.max_cycles);
 }
 
 /* Reports why the firmware stopped and returns the matching exit code. */
@@ -871,22 +846,22 @@ static int firmware_stopped(const harness_t *h, int state)
 {
 	if (state == cpu_Done) {
 		report("firmware stopped at cycle %" PRIu64 ": it went to sleep with interrupts disabled",
-				(uint64_t)h->avr->cycle);
+		       (uint64_t)h->avr->cycle);
 		return EXIT_FW_DONE;
 	}
 	report("firmware crashed at cycle %" PRIu64 ", PC 0x%04x (bad opcode, address or jump; "
-			"see simavr's message above)", (uint64_t)h->avr->cycle, h->avr->pc);
+	       "see simavr's message above)",
+	       (uint64_t)h->avr->cycle, h->avr->pc);
 	return EXIT_FW_CRASHED;
 }
 
 /* --profile: charges the awake cycles of one avr_run() (its cycles less the sleep it
  * added, which the sleep callback counted) to the instruction it started at. */
 static void profile_sample(harness_t *h, avr_flashaddr_t pc_before, avr_cycle_count_t cycle_before,
-		uint64_t sleep_before)
+			   uint64_t sleep_before)
 {
 	uint64_t awake = (h->avr->cycle - cycle_before) - (h->stats.sleep_cycles - sleep_before);
-	if (pc_before <= h->avr->flashend)
-		h->profile_cycles[pc_before >> 1] += awake;
+	if (pc_before <= h->avr->flashend) h->profile_cycles[pc_before >> 1] += awake;
 }
 
 /* Writes --profile FILE: one "byte_address cycles" line per instruction that ran; 0 or -1. */
@@ -898,8 +873,7 @@ static int profile_save(const harness_t *h)
 		return -1;
 	}
 	for (uint32_t word = 0; word <= h->avr->flashend >> 1; word++)
-		if (h->profile_cycles[word])
-			fprintf(f, "0x%05x %" PRIu64 "\n", word << 1, h->profile_cycles[word]);
+		if (h->profile_cycles[word]) fprintf(f, "0x%05x %" PRIu64 "\n", word << 1, h->profile_cycles[word]);
 	return fclose(f) == 0 ? 0 : -1;
 }
 
@@ -914,18 +888,14 @@ static int run_emulation(harness_t *h)
 		avr_flashaddr_t pc_before = avr->pc;
 		avr_cycle_count_t cycle_before = avr->cycle;
 		uint64_t sleep_before = h->stats.sleep_cycles;
-		avr->run_cycle_limit = batch_cycles;	/* set each time: every avr_reset() puts back 1 */
+		avr->run_cycle_limit = batch_cycles; /* set each time: every avr_reset() puts back 1 */
 		int state = avr_run(avr);
-		if (exact)
-			stats_sample_sp(&h->stats, avr, pc_before);
-		if (h->profile_cycles)
-			profile_sample(h, pc_before, cycle_before, sleep_before);
-		if (state == cpu_Done || state == cpu_Crashed)
-			return firmware_stopped(h, state);
+		if (exact) stats_sample_sp(&h->stats, avr, pc_before);
+		if (h->profile_cycles) profile_sample(h, pc_before, cycle_before, sleep_before);
+		if (state == cpu_Done || state == cpu_Crashed) return firmware_stopped(h, state);
 		if (avr->cycle >= h->next_service_cycle) {
 			service(h);
-			if (should_stop(h))
-				break;
+			if (should_stop(h)) break;
 		}
 	}
 	if (h->out_of_memory) {
@@ -943,13 +913,10 @@ static int setup(harness_t *h)
 	h->link.master_fd = -1;
 	avr_global_logger_set(log_to_stderr);
 	h->signal_fd = open_signal_fd();
-	if (h->signal_fd < 0)
-		return EXIT_USAGE;
+	if (h->signal_fd < 0) return EXIT_USAGE;
 	h->avr = load_firmware(&h->opt);
-	if (!h->avr || connect_uart(h) < 0)
-		return EXIT_USAGE;
-	if (h->opt.eeprom_file && eeprom_load(h) < 0)
-		return EXIT_USAGE;
+	if (!h->avr || connect_uart(h) < 0) return EXIT_USAGE;
+	if (h->opt.eeprom_file && eeprom_load(h) < 0) return EXIT_USAGE;
 	if (h->opt.imu_reset_chips && !h->opt.imu) {
 		report("--imu-reset needs --imu: there is no IMU on the bus to reset");
 		return EXIT_USAGE;
@@ -960,13 +927,12 @@ static int setup(harness_t *h)
 	}
 	if (h->opt.imu_reset_chips)
 		imu_i2c_reset_at(&h->imu, ns_to_cycles(h->avr, (int64_t)(h->opt.imu_reset_us * 1000u)),
-				h->opt.imu_reset_chips);
+				 h->opt.imu_reset_chips);
 	g_harness = h;
 	h->avr->sleep = on_avr_sleep;
 	h->awake_since_ns = now_ns();
 	avr_register_io_write(h->avr, STEP_REGISTER_DATA_ADDR, on_step_register_write, h);
-	if (stats_init(&h->stats, h->avr->ramend, h->opt.step_log, now_ns()) < 0)
-		return EXIT_USAGE;
+	if (stats_init(&h->stats, h->avr->ramend, h->opt.step_log, now_ns()) < 0) return EXIT_USAGE;
 	if (h->opt.profile_file) {
 		h->profile_cycles = calloc((h->avr->flashend >> 1) + 1, sizeof(uint64_t));
 		if (!h->profile_cycles) {
@@ -975,20 +941,16 @@ static int setup(harness_t *h)
 		}
 	}
 	h->stats.sp_sampled = per_instruction(h);
-	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0)
-		return EXIT_USAGE;
+	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0) return EXIT_USAGE;
 	return 0;
 }
 
 /* Saves the EEPROM and the stats, closes everything; returns the final exit code. */
 static int finish(harness_t *h, int code)
 {
-	if (h->avr && h->opt.eeprom_file && eeprom_save(h) < 0 && code == EXIT_OK)
-		code = EXIT_RUNTIME;
-	if (h->avr && dump_stats(h) < 0 && code == EXIT_OK)
-		code = EXIT_RUNTIME;
-	if (h->profile_cycles && profile_save(h) < 0 && code == EXIT_OK)
-		code = EXIT_RUNTIME;
+	if (h->avr && h->opt.eeprom_file && eeprom_save(h) < 0 && code == EXIT_OK) code = EXIT_RUNTIME;
+	if (h->avr && dump_stats(h) < 0 && code == EXIT_OK) code = EXIT_RUNTIME;
+	if (h->profile_cycles && profile_save(h) < 0 && code == EXIT_OK) code = EXIT_RUNTIME;
 	stats_close(&h->stats);
 	ptylink_close(&h->link);
 	return code;
@@ -998,8 +960,7 @@ int main(int argc, char **argv)
 {
 	static harness_t harness;
 	int code = parse_options(argc, argv, &harness.opt);
-	if (code >= 0)
-		return code;
+	if (code >= 0) return code;
 	code = setup(&harness);
 	if (code != 0) {
 		ptylink_close(&harness.link);

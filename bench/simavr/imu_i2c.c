@@ -20,21 +20,21 @@
 #include "imu_i2c.h"
 
 /* ITG3200 registers (datasheet PS-ITG-3200A, section 8). */
-#define ITG_WHO_AM_I      0x00
-#define ITG_DLPF_FS       0x16
-#define ITG_FS_SEL_MASK   0x18   /* bits 4..3: only FS_SEL = 3 (+-2000 deg/s) is specified */
-#define ITG_INT_STATUS    0x1A
-#define ITG_GYRO_XOUT_H   0x1D
-#define ITG_GYRO_ZOUT_L   0x22
+#define ITG_WHO_AM_I    0x00
+#define ITG_DLPF_FS     0x16
+#define ITG_FS_SEL_MASK 0x18 /* bits 4..3: only FS_SEL = 3 (+-2000 deg/s) is specified */
+#define ITG_INT_STATUS  0x1A
+#define ITG_GYRO_XOUT_H 0x1D
+#define ITG_GYRO_ZOUT_L 0x22
 /* ADXL345 registers (datasheet rev E, register map). */
-#define ADXL_DEVID        0x00
-#define ADXL_DEVID_VALUE  0xE5
-#define ADXL_BW_RATE      0x2C
+#define ADXL_DEVID         0x00
+#define ADXL_DEVID_VALUE   0xE5
+#define ADXL_BW_RATE       0x2C
 #define ADXL_BW_RATE_RESET 0x0A
-#define ADXL_POWER_CTL    0x2D
-#define ADXL_MEASURE      0x08   /* POWER_CTL bit 3: out of standby */
-#define ADXL_DATAX0       0x32
-#define ADXL_DATAZ1       0x37
+#define ADXL_POWER_CTL     0x2D
+#define ADXL_MEASURE       0x08 /* POWER_CTL bit 3: out of standby */
+#define ADXL_DATAX0        0x32
+#define ADXL_DATAZ1        0x37
 
 /* Bits first..last of a read-only mask. */
 static uint64_t register_span(unsigned first, unsigned last)
@@ -87,10 +87,8 @@ void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample)
 /* The chip at the 7-bit address, or NULL. */
 static imu_chip_t *chip_at(imu_i2c_t *imu, uint8_t addr)
 {
-	if (addr == imu->gyro.addr)
-		return &imu->gyro;
-	if (addr == imu->accel.addr)
-		return &imu->accel;
+	if (addr == imu->gyro.addr) return &imu->gyro;
+	if (addr == imu->accel.addr) return &imu->accel;
 	return NULL;
 }
 
@@ -103,8 +101,7 @@ static void answer(imu_i2c_t *imu, uint8_t msg, uint8_t addr, uint8_t data)
 static void on_start(imu_i2c_t *imu, uint8_t address_byte)
 {
 	imu->selected = chip_at(imu, address_byte >> 1);
-	if (!imu->selected)
-		return;
+	if (!imu->selected) return;
 	imu->reading = address_byte & 1;
 	imu->pointer_next = !imu->reading;
 	answer(imu, TWI_COND_ACK, address_byte, 1);
@@ -121,11 +118,9 @@ static void on_write(imu_i2c_t *imu, uint8_t address_byte, uint8_t data)
 		return;
 	}
 	int waking = chip == &imu->accel && chip->pointer == ADXL_POWER_CTL &&
-			!(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) && (data & ADXL_MEASURE);
-	if (!(chip->read_only >> chip->pointer & 1u))
-		chip->regs[chip->pointer] = data;
-	if (waking)
-		imu->accel_data_cycle = imu->avr->cycle + accel_turn_on_cycles(imu);
+		     !(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) && (data & ADXL_MEASURE);
+	if (!(chip->read_only >> chip->pointer & 1u)) chip->regs[chip->pointer] = data;
+	if (waking) imu->accel_data_cycle = imu->avr->cycle + accel_turn_on_cycles(imu);
 	chip->pointer = (uint8_t)((chip->pointer + 1u) % IMU_I2C_REGISTERS);
 }
 
@@ -135,9 +130,9 @@ static int reads_zero(const imu_i2c_t *imu, const imu_chip_t *chip, uint8_t reg)
 {
 	if (chip == &imu->accel)
 		return reg >= ADXL_DATAX0 && reg <= ADXL_DATAZ1 &&
-				(!(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) || imu->avr->cycle < imu->accel_data_cycle);
+		       (!(chip->regs[ADXL_POWER_CTL] & ADXL_MEASURE) || imu->avr->cycle < imu->accel_data_cycle);
 	return reg >= ITG_GYRO_XOUT_H && reg <= ITG_GYRO_ZOUT_L &&
-			(chip->regs[ITG_DLPF_FS] & ITG_FS_SEL_MASK) != ITG_FS_SEL_MASK;
+	       (chip->regs[ITG_DLPF_FS] & ITG_FS_SEL_MASK) != ITG_FS_SEL_MASK;
 }
 
 /* The master wants a byte from the selected chip: the register at the pointer. */
@@ -154,33 +149,28 @@ static void on_bus_event(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
 	imu_i2c_t *imu = param;
-	avr_twi_msg_irq_t event = { .u.v = value };
+	avr_twi_msg_irq_t event = {.u.v = value};
 	uint8_t msg = event.u.twi.msg, addr = event.u.twi.addr;
-	if (msg & TWI_COND_STOP)
-		imu->selected = NULL;
-	if (msg & TWI_COND_START)
-		on_start(imu, addr);
-	if (!imu->selected || (addr >> 1) != imu->selected->addr)
-		return;
-	if ((msg & TWI_COND_WRITE) && !imu->reading)
-		on_write(imu, addr, event.u.twi.data);
-	if ((msg & TWI_COND_READ) && imu->reading)
-		on_read(imu, addr);
+	if (msg & TWI_COND_STOP) imu->selected = NULL;
+	if (msg & TWI_COND_START) on_start(imu, addr);
+	if (!imu->selected || (addr >> 1) != imu->selected->addr) return;
+	if ((msg & TWI_COND_WRITE) && !imu->reading) on_write(imu, addr, event.u.twi.data);
+	if ((msg & TWI_COND_READ) && imu->reading) on_read(imu, addr);
 }
 
 void imu_i2c_power_on_reset(imu_i2c_t *imu, int chips)
 {
 	if (chips & IMU_I2C_GYRO) {
 		chip_reset(&imu->gyro, IMU_I2C_ITG3200_ADDR, register_span(ITG_INT_STATUS, ITG_GYRO_ZOUT_L));
-		imu->gyro.regs[ITG_WHO_AM_I] = IMU_I2C_ITG3200_ADDR & 0x7E;	/* ID bits 6..1 */
+		imu->gyro.regs[ITG_WHO_AM_I] = IMU_I2C_ITG3200_ADDR & 0x7E; /* ID bits 6..1 */
 	}
 	if (chips & IMU_I2C_ACCEL) {
 		chip_reset(&imu->accel, IMU_I2C_ADXL345_ADDR,
-				register_span(ADXL_DEVID, ADXL_DEVID) | register_span(ADXL_DATAX0, ADXL_DATAZ1));
+			   register_span(ADXL_DEVID, ADXL_DEVID) | register_span(ADXL_DATAX0, ADXL_DATAZ1));
 		imu->accel.regs[ADXL_DEVID] = ADXL_DEVID_VALUE;
 		imu->accel.regs[ADXL_BW_RATE] = ADXL_BW_RATE_RESET;
 	}
-	imu->selected = NULL;      /* a transaction under way dies with the supply */
+	imu->selected = NULL; /* a transaction under way dies with the supply */
 	imu_i2c_set_sample(imu, &imu->sample);
 }
 
@@ -190,7 +180,7 @@ static avr_cycle_count_t on_reset_due(avr_t *avr, avr_cycle_count_t when, void *
 	(void)when;
 	imu_i2c_t *imu = param;
 	imu_i2c_power_on_reset(imu, imu->reset_chips);
-	return 0;                  /* one-shot */
+	return 0; /* one-shot */
 }
 
 void imu_i2c_reset_at(imu_i2c_t *imu, uint64_t cycle, int chips)
@@ -208,8 +198,7 @@ int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample)
 	imu_i2c_power_on_reset(imu, IMU_I2C_BOTH);
 	avr_irq_t *from_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT);
 	imu->to_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
-	if (!from_avr || !imu->to_avr)
-		return -1;
+	if (!from_avr || !imu->to_avr) return -1;
 	avr_irq_register_notify(from_avr, on_bus_event, imu);
 	return 0;
 }

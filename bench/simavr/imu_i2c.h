@@ -15,29 +15,29 @@
 
 /* One reading in raw counts, chip axes: what imu_read_i2c assembles from the data registers. */
 typedef struct imu_sample {
-	int16_t ax, ay, az;        /* ADXL345 DATAX0..DATAZ1 (little-endian) */
-	int16_t gx, gy, gz;        /* ITG3200 GYRO_XOUT_H..GYRO_ZOUT_L (big-endian) */
+	int16_t ax, ay, az; /* ADXL345 DATAX0..DATAZ1 (little-endian) */
+	int16_t gx, gy, gz; /* ITG3200 GYRO_XOUT_H..GYRO_ZOUT_L (big-endian) */
 } imu_sample_t;
 
 /* One chip: its register file and the register pointer its transactions move. */
 typedef struct imu_chip {
-	uint8_t addr;              /* 7-bit address */
+	uint8_t addr; /* 7-bit address */
 	uint8_t regs[IMU_I2C_REGISTERS];
-	uint64_t read_only;        /* bit n set: writes to register n are ignored */
-	uint8_t pointer;           /* next register read or written (auto-increments) */
+	uint64_t read_only; /* bit n set: writes to register n are ignored */
+	uint8_t pointer;    /* next register read or written (auto-increments) */
 } imu_chip_t;
 
 /* Which chips a power-on reset hits (imu_i2c_power_on_reset). */
 enum { IMU_I2C_GYRO = 1, IMU_I2C_ACCEL = 2, IMU_I2C_BOTH = 3 };
 
 typedef struct imu_i2c {
-	imu_chip_t gyro;           /* ITG3200 */
-	imu_chip_t accel;          /* ADXL345 */
-	imu_chip_t *selected;      /* the chip addressed since the last START, NULL if none */
-	int reading;               /* the selected chip was addressed with SLA+R */
-	int pointer_next;          /* SLA+W: the next byte written sets the register pointer */
-	avr_irq_t *to_avr;         /* the TWI's TWI_IRQ_INPUT: our ACKs and read bytes */
-	imu_sample_t sample;       /* what the chips measure once configured */
+	imu_chip_t gyro;      /* ITG3200 */
+	imu_chip_t accel;     /* ADXL345 */
+	imu_chip_t *selected; /* the chip addressed since the last START, NULL if none */
+	int reading;          /* the selected chip was addressed with SLA+R */
+	int pointer_next;     /* SLA+W: the next byte written sets the register pointer */
+	avr_irq_t *to_avr;    /* the TWI's TWI_IRQ_INPUT: our ACKs and read bytes */
+	imu_sample_t sample;  /* what the chips measure once configured */
 	avr_t *avr;
 	int reset_chips;           /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
 	uint64_t accel_data_cycle; /* the ADXL345's first data after leaving standby, in AVR cycles */

@@ -19,8 +19,7 @@ enum { READ_CHUNK_BYTES = 4096, WRITE_CHUNK_BYTES = 65536, READ_BURST_BYTES = 65
 static int make_slave_raw(const char *path)
 {
 	int fd = open(path, O_RDWR | O_NOCTTY | O_CLOEXEC);
-	if (fd < 0)
-		return -1;
+	if (fd < 0) return -1;
 	struct termios tio;
 	int rc = tcgetattr(fd, &tio);
 	if (rc == 0) {
@@ -35,8 +34,7 @@ static int make_slave_raw(const char *path)
 static int open_master(char *path, size_t path_len)
 {
 	int fd = posix_openpt(O_RDWR | O_NOCTTY | O_CLOEXEC);
-	if (fd < 0)
-		return -1;
+	if (fd < 0) return -1;
 	if (grantpt(fd) < 0 || unlockpt(fd) < 0 || ptsname_r(fd, path, path_len) != 0) {
 		close(fd);
 		return -1;
@@ -46,19 +44,17 @@ static int open_master(char *path, size_t path_len)
 
 int ptylink_open(ptylink_t *link)
 {
-	*link = (ptylink_t){ .master_fd = -1 };
+	*link = (ptylink_t){.master_fd = -1};
 	link->master_fd = open_master(link->slave_path, sizeof(link->slave_path));
 	if (link->master_fd < 0) {
 		fprintf(stderr, "balancebot-simavr: cannot create a pty (posix_openpt): %s; is /dev/pts mounted?\n",
-				strerror(errno));
+			strerror(errno));
 		return -1;
 	}
 	int packet_mode = 1;
-	if (make_slave_raw(link->slave_path) < 0 ||
-			ioctl(link->master_fd, TIOCPKT, &packet_mode) < 0 ||
-			fcntl(link->master_fd, F_SETFL, O_NONBLOCK) < 0) {
-		fprintf(stderr, "balancebot-simavr: cannot configure pty %s: %s\n",
-				link->slave_path, strerror(errno));
+	if (make_slave_raw(link->slave_path) < 0 || ioctl(link->master_fd, TIOCPKT, &packet_mode) < 0 ||
+	    fcntl(link->master_fd, F_SETFL, O_NONBLOCK) < 0) {
+		fprintf(stderr, "balancebot-simavr: cannot configure pty %s: %s\n", link->slave_path, strerror(errno));
 		ptylink_close(link);
 		return -1;
 	}
@@ -67,8 +63,7 @@ int ptylink_open(ptylink_t *link)
 
 void ptylink_close(ptylink_t *link)
 {
-	if (link->master_fd >= 0)
-		close(link->master_fd);
+	if (link->master_fd >= 0) close(link->master_fd);
 	link->master_fd = -1;
 	bq_free(&link->to_avr);
 	bq_free(&link->to_host);
@@ -77,14 +72,13 @@ void ptylink_close(ptylink_t *link)
 /* Marks the client settled once it flushed, sent data, or the settle time ran out. */
 static void update_settled(ptylink_t *link, uint64_t now_ns)
 {
-	if (link->slave_open && !link->settled && now_ns >= link->settle_deadline_ns)
-		link->settled = 1;
+	if (link->slave_open && !link->settled && now_ns >= link->settle_deadline_ns) link->settled = 1;
 }
 
 void ptylink_check_open(ptylink_t *link, uint64_t now_ns)
 {
 	if (!link->slave_open && !link->closed) {
-		struct pollfd pfd = { .fd = link->master_fd, .events = 0 };
+		struct pollfd pfd = {.fd = link->master_fd, .events = 0};
 		int ready = poll(&pfd, 1, 0);
 		if (ready == 0 || (ready == 1 && !(pfd.revents & POLLHUP))) {
 			link->slave_open = link->slave_seen = 1;
@@ -99,12 +93,9 @@ int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd)
 	pfd->fd = link->master_fd;
 	pfd->events = 0;
 	pfd->revents = 0;
-	if (!link->slave_open || link->closed)
-		return 0;	/* a closed slave reports POLLHUP forever: never block on it */
-	if (bq_len(&link->to_avr) < PTYLINK_QUEUE_CAP_BYTES)
-		pfd->events |= POLLIN;
-	if (link->want_pollout && link->settled && bq_len(&link->to_host))
-		pfd->events |= POLLOUT;
+	if (!link->slave_open || link->closed) return 0; /* a closed slave reports POLLHUP forever: never block on it */
+	if (bq_len(&link->to_avr) < PTYLINK_QUEUE_CAP_BYTES) pfd->events |= POLLIN;
+	if (link->want_pollout && link->settled && bq_len(&link->to_host)) pfd->events |= POLLOUT;
 	return 1;
 }
 
@@ -112,11 +103,10 @@ int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd)
 static void take_packet(ptylink_t *link, const uint8_t *packet, size_t len)
 {
 	if (packet[0] == TIOCPKT_DATA) {
-		if (len > 1 && bq_push(&link->to_avr, packet + 1, len - 1) == 0)
-			link->bytes_to_avr += len - 1;
-		link->settled = 1;	/* the client is talking: it is done opening */
+		if (len > 1 && bq_push(&link->to_avr, packet + 1, len - 1) == 0) link->bytes_to_avr += len - 1;
+		link->settled = 1; /* the client is talking: it is done opening */
 	} else if (packet[0] & TIOCPKT_FLUSHREAD) {
-		link->settled = 1;	/* the client flushed its input (pyserial does on open) */
+		link->settled = 1; /* the client flushed its input (pyserial does on open) */
 	}
 }
 
@@ -124,31 +114,25 @@ static void take_packet(ptylink_t *link, const uint8_t *packet, size_t len)
 static void read_input(ptylink_t *link)
 {
 	uint8_t packet[READ_CHUNK_BYTES + 1];
-	for (size_t total = 0; total < READ_BURST_BYTES; ) {
-		if (bq_len(&link->to_avr) >= PTYLINK_QUEUE_CAP_BYTES)
-			return;
+	for (size_t total = 0; total < READ_BURST_BYTES;) {
+		if (bq_len(&link->to_avr) >= PTYLINK_QUEUE_CAP_BYTES) return;
 		ssize_t n = read(link->master_fd, packet, sizeof(packet));
 		if (n > 0) {
 			take_packet(link, packet, (size_t)n);
 			total += (size_t)n;
 			continue;
 		}
-		if (n < 0 && errno == EINTR)
-			continue;
-		if (n < 0 && errno == EIO)
-			link->closed = 1;	/* the last slave fd was closed */
+		if (n < 0 && errno == EINTR) continue;
+		if (n < 0 && errno == EIO) link->closed = 1; /* the last slave fd was closed */
 		return;
 	}
 }
 
 void ptylink_handle(ptylink_t *link, short revents, uint64_t now_ns)
 {
-	if (revents & (POLLIN | POLLPRI))
-		read_input(link);
-	if ((revents & POLLHUP) && link->slave_seen)
-		link->closed = 1;
-	if (revents & POLLOUT)
-		link->want_pollout = 0;
+	if (revents & (POLLIN | POLLPRI)) read_input(link);
+	if ((revents & POLLHUP) && link->slave_seen) link->closed = 1;
+	if (revents & POLLOUT) link->want_pollout = 0;
 	update_settled(link, now_ns);
 	ptylink_flush(link);
 }
@@ -158,15 +142,14 @@ void ptylink_flush(ptylink_t *link)
 	while (link->settled && !link->closed && bq_len(&link->to_host)) {
 		size_t len = bq_len(&link->to_host);
 		ssize_t n = write(link->master_fd, bq_peek(&link->to_host),
-				len < WRITE_CHUNK_BYTES ? len : WRITE_CHUNK_BYTES);
+				  len < WRITE_CHUNK_BYTES ? len : WRITE_CHUNK_BYTES);
 		if (n > 0) {
 			bq_consume(&link->to_host, (size_t)n);
 			link->bytes_to_host += (uint64_t)n;
 		} else if (n < 0 && errno == EINTR) {
 			continue;
 		} else {
-			if (n < 0 && errno == EIO)
-				link->closed = 1;
+			if (n < 0 && errno == EIO) link->closed = 1;
 			link->want_pollout = (n < 0 && errno == EAGAIN);
 			return;
 		}
@@ -175,8 +158,7 @@ void ptylink_flush(ptylink_t *link)
 
 uint64_t ptylink_settle_wait_ns(const ptylink_t *link, uint64_t now_ns)
 {
-	if (!link->slave_open || link->settled || !bq_len(&link->to_host))
-		return 0;
+	if (!link->slave_open || link->settled || !bq_len(&link->to_host)) return 0;
 	return link->settle_deadline_ns > now_ns ? link->settle_deadline_ns - now_ns : 0;
 }
 

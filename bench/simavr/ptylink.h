@@ -13,18 +13,18 @@
 #define PTYLINK_SETTLE_NS (50ull * 1000 * 1000)
 
 typedef struct ptylink {
-	int master_fd;              /* non-blocking, in TIOCPKT packet mode */
-	char slave_path[64];        /* e.g. /dev/pts/7 */
-	bytequeue_t to_avr;         /* host -> AVR, read from the master */
-	bytequeue_t to_host;        /* AVR -> host, written to the master */
-	int slave_seen;             /* the slave has been opened at least once */
-	int slave_open;             /* the slave is open now (no POLLHUP on the master) */
-	int settled;                /* the client finished opening: output may flow */
-	int closed;                 /* the slave was closed after being opened: time to exit */
-	int want_pollout;           /* the last write hit EAGAIN */
-	uint64_t settle_deadline_ns;/* monotonic time at which output flows anyway */
-	uint64_t bytes_to_avr;      /* total bytes read from the master */
-	uint64_t bytes_to_host;     /* total bytes written to the master */
+	int master_fd;               /* non-blocking, in TIOCPKT packet mode */
+	char slave_path[64];         /* e.g. /dev/pts/7 */
+	bytequeue_t to_avr;          /* host -> AVR, read from the master */
+	bytequeue_t to_host;         /* AVR -> host, written to the master */
+	int slave_seen;              /* the slave has been opened at least once */
+	int slave_open;              /* the slave is open now (no POLLHUP on the master) */
+	int settled;                 /* the client finished opening: output may flow */
+	int closed;                  /* the slave was closed after being opened: time to exit */
+	int want_pollout;            /* the last write hit EAGAIN */
+	uint64_t settle_deadline_ns; /* monotonic time at which output flows anyway */
+	uint64_t bytes_to_avr;       /* total bytes read from the master */
+	uint64_t bytes_to_host;      /* total bytes written to the master */
 } ptylink_t;
 
 /* Creates the pty with a raw-mode slave; returns 0, or -1 with an error on stderr. */

@@ -13,7 +13,7 @@ static void filter_reset(balance_t *b, const params_t *p)
     b->seed = p->enkf_seed;
     if (b->filter == FILTER_ENKF) {
         if (enkf_init(&b->f.enkf, b->enkf_n, (uint32_t)p->enkf_seed) != ENKF_OK)
-            b->filter = BALANCE_FILTER_INVALID;   /* params_set refuses such N; a raw write did not */
+            b->filter = BALANCE_FILTER_INVALID; /* params_set refuses such N; a raw write did not */
     } else {
         kalman_init(&b->f.kf);
     }
@@ -26,8 +26,7 @@ static void filter_reset(balance_t *b, const params_t *p)
 /* FILTER changed, or (for the EnKF only) ENKF_N or ENKF_SEED changed. */
 static bool filter_stale(const balance_t *b, const params_t *p)
 {
-    if (b->filter != (uint8_t)p->filter)
-        return true;
+    if (b->filter != (uint8_t)p->filter) return true;
     return b->filter == FILTER_ENKF && (b->enkf_n != (uint8_t)p->enkf_n || b->seed != p->enkf_seed);
 }
 
@@ -58,13 +57,12 @@ static bool filter_run(balance_t *b, const params_t *p, float angle, float rate,
         b->bias_rad_s = b->f.enkf.bias;
         b->var_rad2 = b->f.enkf.var_angle;
         break;
-    case FILTER_NONE:   /* the accelerometer angle alone */
+    case FILTER_NONE: /* the accelerometer angle alone */
         b->estimate_rad = angle;
         b->bias_rad_s = 0.0f;
         b->var_rad2 = p->kf.r_angle;
         break;
-    default:
-        return false;
+    default: return false;
     }
     return true;
 }
@@ -73,8 +71,7 @@ static bool filter_run(balance_t *b, const params_t *p, float angle, float rate,
  * settles after a reset, the accelerometer angle counts too (see balance.h, step 5). */
 static void tilt_update(balance_t *b, const params_t *p, float angle)
 {
-    if (b->settling && fabsf(b->estimate_rad - angle) < p->tilt_resume_deg * DEG_TO_RAD)
-        b->settling = false;
+    if (b->settling && fabsf(b->estimate_rad - angle) < p->tilt_resume_deg * DEG_TO_RAD) b->settling = false;
     const float mag = b->settling ? fmaxf(fabsf(b->estimate_rad), fabsf(angle)) : fabsf(b->estimate_rad);
     if (mag > p->tilt_limit_deg * DEG_TO_RAD)
         b->tilt_off = true;
@@ -111,12 +108,11 @@ static uint8_t control(balance_t *b, const params_t *p, float angle, float rate,
     }
     tilt_update(b, p, angle);
     if (b->tilt_off) {
-        pid_reset(&b->pid);   /* no stale I or D kick when the robot is stood up again */
+        pid_reset(&b->pid); /* no stale I or D kick when the robot is stood up again */
         return BALANCE_FLAG_FAILSAFE_TILT | BALANCE_FLAG_MOTORS_OFF;
     }
     st = pid_step(&b->pid, &p->pid, 0.0f, b->estimate_rad);
-    if (st == PID_NONFINITE)
-        return BALANCE_FLAG_NONFINITE | BALANCE_FLAG_MOTORS_OFF;
+    if (st == PID_NONFINITE) return BALANCE_FLAG_NONFINITE | BALANCE_FLAG_MOTORS_OFF;
     *u = b->pid.output;
     return (st == PID_SATURATED) ? BALANCE_FLAG_SATURATED : 0u;
 }
@@ -139,7 +135,7 @@ uint8_t balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, floa
     else
         flags |= control(b, p, angle, rate, dt_s, &u);
     telem_fill(b, angle, rate, u, out);
-    out->pwm_left = (int16_t)u;   /* truncation toward zero, like the seed's int return */
+    out->pwm_left = (int16_t)u; /* truncation toward zero, like the seed's int return */
     out->pwm_right = out->pwm_left;
     out->flags = flags;
     out->filter = b->filter;

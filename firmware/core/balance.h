@@ -39,58 +39,53 @@
 #include "pid.h"
 #include "params.h"
 
-#define BALANCE_DT_MAX_S 1.0f    /* s, longer steps are refused */
+#define BALANCE_DT_MAX_S 1.0f /* s, longer steps are refused */
 
-enum {
-    FILTER_NONE = 0,
-    FILTER_SEED = 1,
-    FILTER_ENKF = 2,
-    FILTER_TEXTBOOK = 3
-};
+enum { FILTER_NONE = 0, FILTER_SEED = 1, FILTER_ENKF = 2, FILTER_TEXTBOOK = 3 };
 
 /* Status flags of one step (bitfield in balance_out_t.flags). */
-#define BALANCE_FLAG_FAILSAFE_TILT 0x01u  /* tilt failsafe active: motors off */
-#define BALANCE_FLAG_SATURATED     0x02u  /* PID output clamped to +-255 */
-#define BALANCE_FLAG_BAD_DT        0x04u  /* dt refused: step skipped, motors off */
-#define BALANCE_FLAG_NONFINITE     0x08u  /* non-finite estimate/PID: motors off */
-#define BALANCE_FLAG_FILTER_RESET  0x10u  /* filter re-initialised this step */
-#define BALANCE_FLAG_MOTORS_OFF    0x20u  /* outputs forced to 0 (any reason) */
-#define BALANCE_FLAG_BAD_PARAM     0x40u  /* FILTER or ENKF_N invalid (params_t written without params_set) */
+#define BALANCE_FLAG_FAILSAFE_TILT 0x01u /* tilt failsafe active: motors off */
+#define BALANCE_FLAG_SATURATED     0x02u /* PID output clamped to +-255 */
+#define BALANCE_FLAG_BAD_DT        0x04u /* dt refused: step skipped, motors off */
+#define BALANCE_FLAG_NONFINITE     0x08u /* non-finite estimate/PID: motors off */
+#define BALANCE_FLAG_FILTER_RESET  0x10u /* filter re-initialised this step */
+#define BALANCE_FLAG_MOTORS_OFF    0x20u /* outputs forced to 0 (any reason) */
+#define BALANCE_FLAG_BAD_PARAM     0x40u /* FILTER or ENKF_N invalid (params_t written without params_set) */
 
-#define BALANCE_FILTER_INVALID 0xFFu      /* balance_t.filter when the chosen filter could not start */
+#define BALANCE_FILTER_INVALID 0xFFu /* balance_t.filter when the chosen filter could not start */
 
 typedef struct {
-    float accel_angle_rad;   /* rad, atan2 accelerometer pitch */
-    float gyro_rate_rad_s;   /* rad/s, gyro pitch rate */
-    float estimate_rad;      /* rad, filter output fed to the PID */
-    float bias_rad_s;        /* rad/s, estimated gyro bias (0 for FILTER 0) */
-    float angle_var_rad2;    /* rad^2, variance of the estimate (see header comment) */
-    float p_term, i_term, d_term;  /* pwm, PID terms before K */
-    float output;            /* pwm, PID output -255..255 (0 when motors off) */
+    float accel_angle_rad;        /* rad, atan2 accelerometer pitch */
+    float gyro_rate_rad_s;        /* rad/s, gyro pitch rate */
+    float estimate_rad;           /* rad, filter output fed to the PID */
+    float bias_rad_s;             /* rad/s, estimated gyro bias (0 for FILTER 0) */
+    float angle_var_rad2;         /* rad^2, variance of the estimate (see header comment) */
+    float p_term, i_term, d_term; /* pwm, PID terms before K */
+    float output;                 /* pwm, PID output -255..255 (0 when motors off) */
 } balance_telem_t;
 
 typedef struct {
-    int16_t pwm_left;        /* -255..255, > 0 drives forward */
-    int16_t pwm_right;       /* -255..255, > 0 drives forward */
-    uint8_t flags;           /* BALANCE_FLAG_* */
-    uint8_t filter;          /* FILTER used in this step */
+    int16_t pwm_left;  /* -255..255, > 0 drives forward */
+    int16_t pwm_right; /* -255..255, > 0 drives forward */
+    uint8_t flags;     /* BALANCE_FLAG_* */
+    uint8_t filter;    /* FILTER used in this step */
     balance_telem_t telem;
 } balance_out_t;
 
 typedef struct {
     union {
-        kalman_state_t kf;   /* FILTER 1 and 3 */
-        enkf_t enkf;         /* FILTER 2 */
+        kalman_state_t kf; /* FILTER 1 and 3 */
+        enkf_t enkf;       /* FILTER 2 */
     } f;
     pid_state_t pid;
-    float estimate_rad;      /* rad, last estimate */
-    float bias_rad_s;        /* rad/s, last bias */
-    float var_rad2;          /* rad^2, last estimate variance */
-    float seed;              /* ENKF_SEED the filter was started with */
-    uint8_t filter;          /* FILTER the filter was started with */
-    uint8_t enkf_n;          /* ENKF_N the filter was started with */
-    bool tilt_off;           /* tilt failsafe latched */
-    bool settling;           /* since the filter's reset its estimate has not yet met the accel angle */
+    float estimate_rad; /* rad, last estimate */
+    float bias_rad_s;   /* rad/s, last bias */
+    float var_rad2;     /* rad^2, last estimate variance */
+    float seed;         /* ENKF_SEED the filter was started with */
+    uint8_t filter;     /* FILTER the filter was started with */
+    uint8_t enkf_n;     /* ENKF_N the filter was started with */
+    bool tilt_off;      /* tilt failsafe latched */
+    bool settling;      /* since the filter's reset its estimate has not yet met the accel angle */
 } balance_t;
 
 /* Start with filter and PID reset per the parameters, failsafe released. */

@@ -11,8 +11,8 @@
 #include <stdint.h>
 
 typedef struct {
-    uint64_t now_us;   /* the extended time of the last reading */
-    uint32_t last_us;  /* that reading, as the 32-bit counter gave it */
+    uint64_t now_us;  /* the extended time of the last reading */
+    uint32_t last_us; /* that reading, as the 32-bit counter gave it */
 } clock64_t;
 
 /* Start the extended time at start_us for the counter reading counter_us. */

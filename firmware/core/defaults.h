@@ -7,22 +7,22 @@
 #ifndef DEFAULTS_H
 #define DEFAULTS_H
 
-#define DEFAULT_Q_ANGLE      0.001f    /* rad^2/s, angle process noise (variance per second) */
-#define DEFAULT_Q_GYRO       0.05f     /* rad^2/s^3, gyro-bias random walk (variance per second) */
-#define DEFAULT_R_ANGLE      0.03f     /* rad^2, accelerometer-angle measurement variance */
-#define DEFAULT_PID_P        1790.005f /* pwm per rad of error */
-#define DEFAULT_PID_I        0.129f    /* pwm per (rad * step) of error sum */
-#define DEFAULT_PID_D        96.881f   /* pwm per rad of error change per step */
-#define DEFAULT_PID_K        1.5f      /* overall gain, dimensionless */
-#define DEFAULT_PID_GUARD    10.0f     /* rad*step, clamp of the error sum (seed GUARD_GAIN) */
-#define DEFAULT_LOOP_MS      10.0f     /* ms, control period in normal mode */
-#define DEFAULT_FILTER       1.0f      /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
-#define DEFAULT_ENKF_N       16.0f     /* ensemble members, 2..32 */
-#define DEFAULT_ENKF_SEED    12345.0f  /* PRNG seed, 1..16777215 (exact in a float) */
-#define DEFAULT_TILT_LIMIT   45.0f     /* deg, |estimate| above this: motors off */
-#define DEFAULT_TILT_RESUME  5.0f      /* deg, |estimate| below this: motors allowed again */
-#define DEFAULT_HIL_TIMEOUT  250.0f    /* ms of firmware time without a HIL sample: motors off */
-#define DEFAULT_TELEM_HZ     10.0f     /* Hz, BALANCE_STATE rate in normal mode */
-#define DEFAULT_ATT_HZ       5.0f      /* Hz, ATTITUDE rate in normal mode */
+#define DEFAULT_Q_ANGLE     0.001f    /* rad^2/s, angle process noise (variance per second) */
+#define DEFAULT_Q_GYRO      0.05f     /* rad^2/s^3, gyro-bias random walk (variance per second) */
+#define DEFAULT_R_ANGLE     0.03f     /* rad^2, accelerometer-angle measurement variance */
+#define DEFAULT_PID_P       1790.005f /* pwm per rad of error */
+#define DEFAULT_PID_I       0.129f    /* pwm per (rad * step) of error sum */
+#define DEFAULT_PID_D       96.881f   /* pwm per rad of error change per step */
+#define DEFAULT_PID_K       1.5f      /* overall gain, dimensionless */
+#define DEFAULT_PID_GUARD   10.0f     /* rad*step, clamp of the error sum (seed GUARD_GAIN) */
+#define DEFAULT_LOOP_MS     10.0f     /* ms, control period in normal mode */
+#define DEFAULT_FILTER      1.0f      /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
+#define DEFAULT_ENKF_N      16.0f     /* ensemble members, 2..32 */
+#define DEFAULT_ENKF_SEED   12345.0f  /* PRNG seed, 1..16777215 (exact in a float) */
+#define DEFAULT_TILT_LIMIT  45.0f     /* deg, |estimate| above this: motors off */
+#define DEFAULT_TILT_RESUME 5.0f      /* deg, |estimate| below this: motors allowed again */
+#define DEFAULT_HIL_TIMEOUT 250.0f    /* ms of firmware time without a HIL sample: motors off */
+#define DEFAULT_TELEM_HZ    10.0f     /* Hz, BALANCE_STATE rate in normal mode */
+#define DEFAULT_ATT_HZ      5.0f      /* Hz, ATTITUDE rate in normal mode */
 
 #endif /* DEFAULTS_H */

@@ -6,22 +6,21 @@
 
 /* Forecast moments of the stored (scaled) deviations. */
 typedef struct {
-    float uu;   /* sum u^2 */
-    float uv;   /* sum u*v */
+    float uu; /* sum u^2 */
+    float uv; /* sum u*v */
 } enkf_sums_t;
 
 enkf_status_t enkf_init(enkf_t *e, uint8_t n, uint32_t seed)
 {
     uint8_t i;
-    if (n < ENKF_N_MIN || n > ENKF_N_MAX)
-        return ENKF_ERR_N;
+    if (n < ENKF_N_MIN || n > ENKF_N_MAX) return ENKF_ERR_N;
     e->n = n;
     e->inv_n = 1.0f / (float)n;
     e->angle = e->bias = e->var_angle = 0.0f;
     e->ref_a = e->ref_b = e->sum_u = e->sum_v = 0.0f;
-    e->key_dt = e->key_qa = e->key_qg = -1.0f;   /* no valid cache yet */
+    e->key_dt = e->key_qa = e->key_qg = -1.0f; /* no valid cache yet */
     e->inv_dt = e->sd_a = e->sd_e = e->beta = e->inv_beta = e->rn_scale = 0.0f;
-    e->c = 1.0f;                                 /* no pending shrink */
+    e->c = 1.0f; /* no pending shrink */
     e->g = 0.0f;
     for (i = 0; i < ENKF_N_MAX; i++) {
         e->u[i] = 0.0f;
@@ -43,7 +42,7 @@ static uint8_t same_bits(float a, float b)
 /* Re-express the members in the units of new noise sds (and a new dt), applying the pending shrink. */
 static void enkf_rescale(enkf_t *e, float dt, float sd_a, float sd_e)
 {
-    const float f_dt = dt * e->inv_dt;                  /* eb = dt * db scales with dt */
+    const float f_dt = dt * e->inv_dt; /* eb = dt * db scales with dt */
     const float fu = e->c * e->sd_a / sd_a;
     const float fv = e->sd_e * f_dt / sd_e;
     const float fvu = e->g * e->sd_a * f_dt / sd_e;
@@ -70,7 +69,7 @@ static void enkf_cache(enkf_t *e, const kalman_params_t *p, float dt)
         return;
     sd_a = sqrtf(p->q_angle * dt);
     sd_e = dt * sqrtf(p->q_gyro * dt);
-    if (e->key_dt > 0.0f)                               /* before the first step all members are 0 */
+    if (e->key_dt > 0.0f) /* before the first step all members are 0 */
         enkf_rescale(e, dt, sd_a, sd_e);
     e->key_dt = dt;
     e->key_qa = p->q_angle;
@@ -101,9 +100,9 @@ static inline __attribute__((always_inline)) float draw(uint8_t b, int32_t *sum_
  * (unit draws: members are in noise-sd units) and the forecast moments. */
 static void enkf_forecast(enkf_t *e, enkf_sums_t *s)
 {
-    const float alpha = e->c - e->g;                    /* u' = alpha u - beta v + w1 */
+    const float alpha = e->c - e->g; /* u' = alpha u - beta v + w1 */
     const float beta = e->beta;
-    const float gamma = e->g * e->inv_beta;             /* v' = v + gamma u + w2 */
+    const float gamma = e->g * e->inv_beta; /* v' = v + gamma u + w2 */
     float *pu = e->u, *pv = e->v;
     float uu = 0.0f, uv = 0.0f;
     int32_t q1 = 0, q2 = 0;
@@ -131,29 +130,29 @@ static void enkf_forecast(enkf_t *e, enkf_sums_t *s)
 /* Square-root analysis with observation z (rad), variance r (rad^2). */
 static void enkf_analyse(enkf_t *e, float r, float z, const enkf_sums_t *s)
 {
-    const float mu = e->sum_u * e->inv_n;               /* mean deviations, scaled units */
+    const float mu = e->sum_u * e->inv_n; /* mean deviations, scaled units */
     const float mv = e->sum_v * e->inv_n;
-    const float ma = e->sd_a * mu;                      /* rad */
-    const float me = e->sd_e * mv;                      /* rad (dt * bias) */
-    const float caa = s->uu - mu * e->sum_u;            /* (N-1) Paa / sd_a^2 */
-    const float cae = s->uv - mu * e->sum_v;            /* (N-1) dt Pba / (sd_a sd_e) */
-    const float rn = r * e->rn_scale;                   /* (N-1) R / sd_a^2 */
-    const float inv_s = 1.0f / (caa + rn);              /* sd_a^2 / ((N-1) S) */
+    const float ma = e->sd_a * mu;           /* rad */
+    const float me = e->sd_e * mv;           /* rad (dt * bias) */
+    const float caa = s->uu - mu * e->sum_u; /* (N-1) Paa / sd_a^2 */
+    const float cae = s->uv - mu * e->sum_v; /* (N-1) dt Pba / (sd_a sd_e) */
+    const float rn = r * e->rn_scale;        /* (N-1) R / sd_a^2 */
+    const float inv_s = 1.0f / (caa + rn);   /* sd_a^2 / ((N-1) S) */
     const float ka = caa * inv_s;
-    const float ke = e->beta * (cae * inv_s);           /* dt * bias gain */
-    const float c = sqrtf(rn * inv_s);                  /* sqrt(R/S) = 1 - alpha ka */
-    const float g = -ke / (1.0f + c);                   /* -alpha dt kb */
+    const float ke = e->beta * (cae * inv_s); /* dt * bias gain */
+    const float c = sqrtf(rn * inv_s);        /* sqrt(R/S) = 1 - alpha ka */
+    const float g = -ke / (1.0f + c);         /* -alpha dt kb */
     const float mean_a = e->ref_a + ma;
     const float innov = z - mean_a;
-    const float step_e = ke * innov;                    /* dt * bias correction, rad */
+    const float step_e = ke * innov; /* dt * bias correction, rad */
 
     e->angle = mean_a + ka * innov;
     e->bias = e->ref_b + (me + step_e) * e->inv_dt;
-    e->var_angle = r * ka;                              /* (1 - ka) Paa = R Paa / S */
+    e->var_angle = r * ka; /* (1 - ka) Paa = R Paa / S */
     /* Posterior member i: mean + c (a_i - ma), bias + (e_i - me + g (a_i - ma)) / dt. */
     e->ref_a = e->angle - c * ma;
     e->ref_b += (step_e - g * ma) * e->inv_dt;
-    e->c = c;                                           /* applied in the next forecast */
+    e->c = c; /* applied in the next forecast */
     e->g = g;
 }
 
@@ -161,7 +160,7 @@ float enkf_step(enkf_t *e, const kalman_params_t *p, float angle_rad, float rate
 {
     enkf_sums_t s;
     enkf_cache(e, p, dt_s);
-    e->ref_a += dt_s * (rate_rad_s - e->ref_b);         /* the model's input, once for all */
+    e->ref_a += dt_s * (rate_rad_s - e->ref_b); /* the model's input, once for all */
     enkf_forecast(e, &s);
     enkf_analyse(e, p->r_angle, angle_rad, &s);
     return e->angle;

@@ -57,29 +57,29 @@
 
 typedef enum {
     ENKF_OK = 0,
-    ENKF_ERR_N = 1          /* member count outside ENKF_N_MIN..ENKF_N_MAX */
+    ENKF_ERR_N = 1 /* member count outside ENKF_N_MIN..ENKF_N_MAX */
 } enkf_status_t;
 
 typedef struct {
-    float angle;            /* rad, ensemble mean angle (the estimate) */
-    float bias;             /* rad/s, ensemble mean gyro bias */
-    float var_angle;        /* rad^2, posterior ensemble variance of the angle */
-    float ref_a;            /* rad, reference the angle deviations are taken from */
-    float ref_b;            /* rad/s, reference of the bias deviations */
-    float sum_u;            /* sum of u over members */
-    float sum_v;            /* sum of v over members */
-    float inv_n;            /* 1/N */
-    float key_dt, key_qa, key_qg;  /* dt (s), Q_angle, Q_gyro the cache is for */
-    float inv_dt;           /* 1/s, 1 / key_dt */
-    float sd_a;             /* rad, sqrt(Q_angle dt): unit of u */
-    float sd_e;             /* rad, dt sqrt(Q_gyro dt): unit of v (dt-scaled bias) */
-    float beta, inv_beta;   /* sd_e / sd_a and its inverse */
-    float rn_scale;         /* 1/rad^2, (N-1) / sd_a^2: R in the analysis's scaled units */
-    float c, g;             /* pending shrink: a *= c, e += g a (true units) */
-    float u[ENKF_N_MAX];    /* member angle deviations, units of sd_a (pre-shrink) */
-    float v[ENKF_N_MAX];    /* member dt*bias deviations, units of sd_e (pre-shrink) */
-    rng_t rng;              /* member noise source */
-    uint8_t n;              /* members in use */
+    float angle;                  /* rad, ensemble mean angle (the estimate) */
+    float bias;                   /* rad/s, ensemble mean gyro bias */
+    float var_angle;              /* rad^2, posterior ensemble variance of the angle */
+    float ref_a;                  /* rad, reference the angle deviations are taken from */
+    float ref_b;                  /* rad/s, reference of the bias deviations */
+    float sum_u;                  /* sum of u over members */
+    float sum_v;                  /* sum of v over members */
+    float inv_n;                  /* 1/N */
+    float key_dt, key_qa, key_qg; /* dt (s), Q_angle, Q_gyro the cache is for */
+    float inv_dt;                 /* 1/s, 1 / key_dt */
+    float sd_a;                   /* rad, sqrt(Q_angle dt): unit of u */
+    float sd_e;                   /* rad, dt sqrt(Q_gyro dt): unit of v (dt-scaled bias) */
+    float beta, inv_beta;         /* sd_e / sd_a and its inverse */
+    float rn_scale;               /* 1/rad^2, (N-1) / sd_a^2: R in the analysis's scaled units */
+    float c, g;                   /* pending shrink: a *= c, e += g a (true units) */
+    float u[ENKF_N_MAX];          /* member angle deviations, units of sd_a (pre-shrink) */
+    float v[ENKF_N_MAX];          /* member dt*bias deviations, units of sd_e (pre-shrink) */
+    rng_t rng;                    /* member noise source */
+    uint8_t n;                    /* members in use */
 } enkf_t;
 
 /* Reset to N identical members at zero angle (rad) and bias (rad/s), seed the PRNG. */

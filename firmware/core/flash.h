@@ -13,25 +13,25 @@
 
 #ifdef __AVR__
 #include <avr/pgmspace.h>
-#define FLASH_TABLE PROGMEM                                       /* attribute: place in flash */
-#define flash_read_float(addr) pgm_read_float(addr)               /* float from flash address */
-#define flash_read_byte(addr) pgm_read_byte(addr)                 /* uint8_t from flash address */
-#define flash_read_word(addr) pgm_read_word(addr)                 /* uint16_t from flash address */
-#define flash_memcpy(dst, src, n) memcpy_P((dst), (src), (n))     /* n bytes flash -> RAM */
-#define flash_strncmp(ram, fl, n) strncmp_P((ram), (fl), (n))     /* RAM string vs flash string */
-#define flash_strcpy(dst, fl) strcpy_P((dst), (fl))               /* flash string -> RAM */
-#define flash_strncpy(dst, fl, n) strncpy_P((dst), (fl), (n))     /* flash string -> RAM, n bytes */
-#define FLASH_STR(text) PSTR(text)                                /* a string literal in flash */
+#define FLASH_TABLE               PROGMEM                     /* attribute: place in flash */
+#define flash_read_float(addr)    pgm_read_float(addr)        /* float from flash address */
+#define flash_read_byte(addr)     pgm_read_byte(addr)         /* uint8_t from flash address */
+#define flash_read_word(addr)     pgm_read_word(addr)         /* uint16_t from flash address */
+#define flash_memcpy(dst, src, n) memcpy_P((dst), (src), (n)) /* n bytes flash -> RAM */
+#define flash_strncmp(ram, fl, n) strncmp_P((ram), (fl), (n)) /* RAM string vs flash string */
+#define flash_strcpy(dst, fl)     strcpy_P((dst), (fl))       /* flash string -> RAM */
+#define flash_strncpy(dst, fl, n) strncpy_P((dst), (fl), (n)) /* flash string -> RAM, n bytes */
+#define FLASH_STR(text)           PSTR(text)                  /* a string literal in flash */
 #else
 #define FLASH_TABLE
-#define flash_read_float(addr) (*(const float *)(addr))
-#define flash_read_byte(addr) (*(const uint8_t *)(addr))
-#define flash_read_word(addr) (*(const uint16_t *)(addr))
+#define flash_read_float(addr)    (*(const float *)(addr))
+#define flash_read_byte(addr)     (*(const uint8_t *)(addr))
+#define flash_read_word(addr)     (*(const uint16_t *)(addr))
 #define flash_memcpy(dst, src, n) memcpy((dst), (src), (n))
 #define flash_strncmp(ram, fl, n) strncmp((ram), (fl), (n))
-#define flash_strcpy(dst, fl) strcpy((dst), (fl))
+#define flash_strcpy(dst, fl)     strcpy((dst), (fl))
 #define flash_strncpy(dst, fl, n) strncpy((dst), (fl), (n))
-#define FLASH_STR(text) (text)
+#define FLASH_STR(text)           (text)
 #endif
 
 #endif /* FLASH_H */

@@ -47,14 +47,12 @@ float imu_atan2(float y, float x)
 {
     const float ay = fabsf(y), ax = fabsf(x);
     float r;
-    if (ay == 0.0f && ax == 0.0f)
-        return 0.0f;                      /* free fall: no direction of gravity */
+    if (ay == 0.0f && ax == 0.0f) return 0.0f; /* free fall: no direction of gravity */
     if (ay <= ax)
-        r = atan_unit(ay / ax);           /* octant |angle| <= 45 deg */
+        r = atan_unit(ay / ax); /* octant |angle| <= 45 deg */
     else
         r = HALF_PI - atan_unit(ax / ay);
-    if (x < 0.0f)
-        r = IMU_PI - r;
+    if (x < 0.0f) r = IMU_PI - r;
     return (y < 0.0f) ? -r : r;
 }
 

@@ -10,21 +10,21 @@
 
 #include <stdint.h>
 
-#define IMU_ACCEL_LSB_PER_G      256.0f     /* LSB/g, ADXL345 full resolution */
-#define IMU_GYRO_LSB_PER_DPS     14.375f    /* LSB/(deg/s), ITG3200 */
-#define IMU_G_MPS2               9.80665f   /* m/s^2 per g (standard gravity) */
-#define IMU_PI                   3.14159265f
+#define IMU_ACCEL_LSB_PER_G  256.0f   /* LSB/g, ADXL345 full resolution */
+#define IMU_GYRO_LSB_PER_DPS 14.375f  /* LSB/(deg/s), ITG3200 */
+#define IMU_G_MPS2           9.80665f /* m/s^2 per g (standard gravity) */
+#define IMU_PI               3.14159265f
 
 /* Raw sensor counts in chip axes. */
 typedef struct {
-    int16_t ax, ay, az;   /* ADXL345 counts */
-    int16_t gx, gy, gz;   /* ITG3200 counts */
+    int16_t ax, ay, az; /* ADXL345 counts */
+    int16_t gx, gy, gz; /* ITG3200 counts */
 } imu_raw_t;
 
 /* Scaled sample in chip axes. */
 typedef struct {
-    float ax, ay, az;     /* m/s^2 */
-    float gx, gy, gz;     /* rad/s */
+    float ax, ay, az; /* m/s^2 */
+    float gx, gy, gz; /* rad/s */
 } imu_si_t;
 
 /* Scale raw counts (LSB) to m/s^2 and rad/s, chip axes. */

@@ -33,12 +33,12 @@ void kalman_seed_update(kalman_state_t *s, const kalman_params_t *p, float angle
     s->bias += k1 * y;
     s->p00 -= k0 * s->p00;
     s->p01 -= k0 * s->p01;
-    s->p10 -= k1 * s->p00;   /* quirk: uses the P_00 updated one line above */
-    s->p11 -= k1 * s->p01;   /* quirk: uses the P_01 updated one line above */
+    s->p10 -= k1 * s->p00; /* quirk: uses the P_00 updated one line above */
+    s->p11 -= k1 * s->p01; /* quirk: uses the P_01 updated one line above */
 }
 
-float kalman_seed_step(kalman_seed_t *s, const kalman_params_t *p,
-                       float angle_rad, float rate_rad_s, float dt_s)
+float kalman_seed_step(kalman_seed_t *s, const kalman_params_t *p, float angle_rad, float rate_rad_s,
+                       float dt_s)
 {
     kalman_seed_predict(s, p, rate_rad_s, dt_s);
     kalman_seed_update(s, p, angle_rad);
@@ -62,7 +62,7 @@ void kalman_textbook_update(kalman_state_t *s, const kalman_params_t *p, float a
     const float S = s->p00 + p->r_angle;
     const float k0 = s->p00 / S;
     const float k1 = s->p10 / S;
-    const float p00 = s->p00, p01 = s->p01;   /* prior row 0 = H P */
+    const float p00 = s->p00, p01 = s->p01; /* prior row 0 = H P */
 
     s->angle += k0 * y;
     s->bias += k1 * y;
@@ -72,8 +72,8 @@ void kalman_textbook_update(kalman_state_t *s, const kalman_params_t *p, float a
     s->p11 -= k1 * p01;
 }
 
-float kalman_textbook_step(kalman_textbook_t *s, const kalman_params_t *p,
-                           float angle_rad, float rate_rad_s, float dt_s)
+float kalman_textbook_step(kalman_textbook_t *s, const kalman_params_t *p, float angle_rad, float rate_rad_s,
+                           float dt_s)
 {
     kalman_textbook_predict(s, p, rate_rad_s, dt_s);
     kalman_textbook_update(s, p, angle_rad);

@@ -21,19 +21,19 @@
 #define KALMAN_H
 
 typedef struct {
-    float q_angle;   /* rad^2/s, angle process noise */
-    float q_gyro;    /* rad^2/s^3, bias process noise */
-    float r_angle;   /* rad^2, accelerometer angle noise */
+    float q_angle; /* rad^2/s, angle process noise */
+    float q_gyro;  /* rad^2/s^3, bias process noise */
+    float r_angle; /* rad^2, accelerometer angle noise */
 } kalman_params_t;
 
 typedef struct {
-    float angle;               /* rad, estimate */
-    float bias;                /* rad/s, gyro bias estimate */
-    float p00, p01, p10, p11;  /* covariance: rad^2, rad^2/s, rad^2/s, rad^2/s^2 */
+    float angle;              /* rad, estimate */
+    float bias;               /* rad/s, gyro bias estimate */
+    float p00, p01, p10, p11; /* covariance: rad^2, rad^2/s, rad^2/s, rad^2/s^2 */
 } kalman_state_t;
 
-typedef kalman_state_t kalman_seed_t;      /* the seed filter's state */
-typedef kalman_state_t kalman_textbook_t;  /* the textbook filter's state */
+typedef kalman_state_t kalman_seed_t;     /* the seed filter's state */
+typedef kalman_state_t kalman_textbook_t; /* the textbook filter's state */
 
 /* Zero angle (rad), bias (rad/s) and covariance: the seed's initial state. */
 void kalman_init(kalman_state_t *s);
@@ -45,8 +45,8 @@ void kalman_seed_predict(kalman_state_t *s, const kalman_params_t *p, float rate
 void kalman_seed_update(kalman_state_t *s, const kalman_params_t *p, float angle_rad);
 
 /* One kalmanCalculate call: predict then update; returns the angle estimate (rad). */
-float kalman_seed_step(kalman_seed_t *s, const kalman_params_t *p,
-                       float angle_rad, float rate_rad_s, float dt_s);
+float kalman_seed_step(kalman_seed_t *s, const kalman_params_t *p, float angle_rad, float rate_rad_s,
+                       float dt_s);
 
 /* Textbook prediction P = F P F^T + Q dt with gyro rate (rad/s) over dt (s). */
 void kalman_textbook_predict(kalman_state_t *s, const kalman_params_t *p, float rate_rad_s, float dt_s);
@@ -55,7 +55,7 @@ void kalman_textbook_predict(kalman_state_t *s, const kalman_params_t *p, float 
 void kalman_textbook_update(kalman_state_t *s, const kalman_params_t *p, float angle_rad);
 
 /* Textbook predict then update; returns the angle estimate (rad). */
-float kalman_textbook_step(kalman_textbook_t *s, const kalman_params_t *p,
-                           float angle_rad, float rate_rad_s, float dt_s);
+float kalman_textbook_step(kalman_textbook_t *s, const kalman_params_t *p, float angle_rad, float rate_rad_s,
+                           float dt_s);
 
 #endif /* KALMAN_H */

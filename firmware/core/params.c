@@ -11,31 +11,33 @@ typedef struct {
     char name[PARAMS_NAME_LEN + 1];
     char units[PARAMS_UNITS_LEN];
     uint8_t type;
-    uint8_t offset;     /* byte offset of the float in params_t */
+    uint8_t offset; /* byte offset of the float in params_t */
     float def, min, max;
 } params_entry_t;
 
-#define ROW(nm, un, ty, field, d, lo, hi) \
-    { nm, un, PARAMS_TYPE_##ty, (uint8_t)offsetof(params_t, field), d, lo, hi }
+#define ROW(nm, un, ty, field, d, lo, hi)                                       \
+    {                                                                           \
+        nm, un, PARAMS_TYPE_##ty, (uint8_t)offsetof(params_t, field), d, lo, hi \
+    }
 
 static const params_entry_t params_table[PARAM_COUNT] FLASH_TABLE = {
-    ROW("Q_ANGLE",     "rad2/s",     REAL32, kf.q_angle,       DEFAULT_Q_ANGLE,     1e-7f, 10.0f),
-    ROW("Q_GYRO",      "rad2/s3",    REAL32, kf.q_gyro,        DEFAULT_Q_GYRO,      1e-7f, 10.0f),
-    ROW("R_ANGLE",     "rad2",       REAL32, kf.r_angle,       DEFAULT_R_ANGLE,     1e-6f, 10.0f),
-    ROW("PID_P",       "pwm/rad",    REAL32, pid.kp,           DEFAULT_PID_P,       0.0f, 100000.0f),
-    ROW("PID_I",       "pwm/rad.st", REAL32, pid.ki,           DEFAULT_PID_I,       0.0f, 100000.0f),
-    ROW("PID_D",       "pwm.st/rad", REAL32, pid.kd,           DEFAULT_PID_D,       0.0f, 100000.0f),
-    ROW("PID_K",       "",           REAL32, pid.k,            DEFAULT_PID_K,       0.0f, 100.0f),
-    ROW("PID_GUARD",   "rad.st",     REAL32, pid.guard,        DEFAULT_PID_GUARD,   0.0f, 1000.0f),
-    ROW("LOOP_MS",     "ms",         UINT8,  loop_ms,          DEFAULT_LOOP_MS,     1.0f, 100.0f),
-    ROW("FILTER",      "",           UINT8,  filter,           DEFAULT_FILTER,      0.0f, 3.0f),
-    ROW("ENKF_N",      "",           UINT8,  enkf_n,           DEFAULT_ENKF_N,      2.0f, 32.0f),
-    ROW("ENKF_SEED",   "",           INT32,  enkf_seed,        DEFAULT_ENKF_SEED,   1.0f, 16777215.0f),
-    ROW("TILT_LIMIT",  "deg",        REAL32, tilt_limit_deg,   DEFAULT_TILT_LIMIT,  5.0f, 90.0f),
-    ROW("TILT_RESUME", "deg",        REAL32, tilt_resume_deg,  DEFAULT_TILT_RESUME, 0.5f, 45.0f),
-    ROW("HIL_TIMEOUT", "ms",         UINT16, hil_timeout_ms,   DEFAULT_HIL_TIMEOUT, 20.0f, 60000.0f),
-    ROW("TELEM_HZ",    "Hz",         UINT8,  telem_hz,         DEFAULT_TELEM_HZ,    0.0f, 100.0f),
-    ROW("ATT_HZ",      "Hz",         UINT8,  att_hz,           DEFAULT_ATT_HZ,      0.0f, 50.0f),
+    ROW("Q_ANGLE", "rad2/s", REAL32, kf.q_angle, DEFAULT_Q_ANGLE, 1e-7f, 10.0f),
+    ROW("Q_GYRO", "rad2/s3", REAL32, kf.q_gyro, DEFAULT_Q_GYRO, 1e-7f, 10.0f),
+    ROW("R_ANGLE", "rad2", REAL32, kf.r_angle, DEFAULT_R_ANGLE, 1e-6f, 10.0f),
+    ROW("PID_P", "pwm/rad", REAL32, pid.kp, DEFAULT_PID_P, 0.0f, 100000.0f),
+    ROW("PID_I", "pwm/rad.st", REAL32, pid.ki, DEFAULT_PID_I, 0.0f, 100000.0f),
+    ROW("PID_D", "pwm.st/rad", REAL32, pid.kd, DEFAULT_PID_D, 0.0f, 100000.0f),
+    ROW("PID_K", "", REAL32, pid.k, DEFAULT_PID_K, 0.0f, 100.0f),
+    ROW("PID_GUARD", "rad.st", REAL32, pid.guard, DEFAULT_PID_GUARD, 0.0f, 1000.0f),
+    ROW("LOOP_MS", "ms", UINT8, loop_ms, DEFAULT_LOOP_MS, 1.0f, 100.0f),
+    ROW("FILTER", "", UINT8, filter, DEFAULT_FILTER, 0.0f, 3.0f),
+    ROW("ENKF_N", "", UINT8, enkf_n, DEFAULT_ENKF_N, 2.0f, 32.0f),
+    ROW("ENKF_SEED", "", INT32, enkf_seed, DEFAULT_ENKF_SEED, 1.0f, 16777215.0f),
+    ROW("TILT_LIMIT", "deg", REAL32, tilt_limit_deg, DEFAULT_TILT_LIMIT, 5.0f, 90.0f),
+    ROW("TILT_RESUME", "deg", REAL32, tilt_resume_deg, DEFAULT_TILT_RESUME, 0.5f, 45.0f),
+    ROW("HIL_TIMEOUT", "ms", UINT16, hil_timeout_ms, DEFAULT_HIL_TIMEOUT, 20.0f, 60000.0f),
+    ROW("TELEM_HZ", "Hz", UINT8, telem_hz, DEFAULT_TELEM_HZ, 0.0f, 100.0f),
+    ROW("ATT_HZ", "Hz", UINT8, att_hz, DEFAULT_ATT_HZ, 0.0f, 50.0f),
 };
 
 #define TEXT_LEN 40
@@ -82,8 +84,7 @@ void params_defaults(params_t *p)
 params_status_t params_info(uint8_t idx, params_info_t *info)
 {
     params_entry_t e;
-    if (idx >= PARAM_COUNT)
-        return PARAMS_ERR_UNKNOWN;
+    if (idx >= PARAM_COUNT) return PARAMS_ERR_UNKNOWN;
     entry_load(idx, &e);
     memcpy(info->name, e.name, sizeof info->name);
     memcpy(info->units, e.units, sizeof info->units);
@@ -98,8 +99,7 @@ int16_t params_index(const char *name)
 {
     uint8_t i;
     for (i = 0; i < PARAM_COUNT; i++) {
-        if (flash_strncmp(name, params_table[i].name, PARAMS_NAME_LEN) == 0)
-            return (int16_t)i;
+        if (flash_strncmp(name, params_table[i].name, PARAMS_NAME_LEN) == 0) return (int16_t)i;
     }
     return -1;
 }
@@ -107,8 +107,7 @@ int16_t params_index(const char *name)
 float params_get(const params_t *p, uint8_t idx)
 {
     params_entry_t e;
-    if (idx >= PARAM_COUNT)
-        return NAN;
+    if (idx >= PARAM_COUNT) return NAN;
     entry_load(idx, &e);
     return *param_slot((params_t *)p, e.offset);
 }
@@ -116,12 +115,9 @@ float params_get(const params_t *p, uint8_t idx)
 /* Check one value against its row: finite, in range, integral for integer types. */
 static params_status_t value_check(const params_entry_t *e, float v)
 {
-    if (!isfinite(v))
-        return PARAMS_ERR_NONFINITE;
-    if (v < e->min || v > e->max)
-        return PARAMS_ERR_RANGE;
-    if (e->type != PARAMS_TYPE_REAL32 && v != (float)(int32_t)v)
-        return PARAMS_ERR_NOT_INTEGER;
+    if (!isfinite(v)) return PARAMS_ERR_NONFINITE;
+    if (v < e->min || v > e->max) return PARAMS_ERR_RANGE;
+    if (e->type != PARAMS_TYPE_REAL32 && v != (float)(int32_t)v) return PARAMS_ERR_NOT_INTEGER;
     return PARAMS_OK;
 }
 
@@ -135,33 +131,26 @@ params_status_t params_set_index(params_t *p, uint8_t idx, float value)
 {
     params_entry_t e;
     params_status_t st;
-    if (idx >= PARAM_COUNT)
-        return PARAMS_ERR_UNKNOWN;
+    if (idx >= PARAM_COUNT) return PARAMS_ERR_UNKNOWN;
     entry_load(idx, &e);
     st = value_check(&e, value);
-    if (st == PARAMS_OK && idx == PARAM_TILT_LIMIT)
-        st = tilt_check(value, p->tilt_resume_deg);
-    if (st == PARAMS_OK && idx == PARAM_TILT_RESUME)
-        st = tilt_check(p->tilt_limit_deg, value);
-    if (st == PARAMS_OK)
-        *param_slot(p, e.offset) = value;
+    if (st == PARAMS_OK && idx == PARAM_TILT_LIMIT) st = tilt_check(value, p->tilt_resume_deg);
+    if (st == PARAMS_OK && idx == PARAM_TILT_RESUME) st = tilt_check(p->tilt_limit_deg, value);
+    if (st == PARAMS_OK) *param_slot(p, e.offset) = value;
     return st;
 }
 
 params_status_t params_set(params_t *p, const char *name, float value)
 {
     const int16_t idx = params_index(name);
-    if (idx < 0)
-        return PARAMS_ERR_UNKNOWN;
+    if (idx < 0) return PARAMS_ERR_UNKNOWN;
     return params_set_index(p, (uint8_t)idx, value);
 }
 
 void params_status_text(params_status_t st, char *buf, size_t len)
 {
-    if (len == 0)
-        return;
-    if ((unsigned)st >= PARAMS_STATUS_COUNT)
-        st = PARAMS_ERR_UNKNOWN;
+    if (len == 0) return;
+    if ((unsigned)st >= PARAMS_STATUS_COUNT) st = PARAMS_ERR_UNKNOWN;
     flash_memcpy(buf, params_texts[st], (len < TEXT_LEN) ? len - 1 : TEXT_LEN - 1);
     buf[(len < TEXT_LEN) ? len - 1 : TEXT_LEN - 1] = '\0';
 }
@@ -182,15 +171,14 @@ size_t params_encode(const params_t *p, uint8_t *buf, size_t size)
 {
     uint8_t i;
     uint16_t crc;
-    if (size < PARAMS_IMAGE_SIZE)
-        return 0;
+    if (size < PARAMS_IMAGE_SIZE) return 0;
     buf[0] = PARAMS_MAGIC0;
     buf[1] = PARAMS_MAGIC1;
     buf[2] = PARAMS_VERSION;
     buf[3] = PARAM_COUNT;
     for (i = 0; i < PARAM_COUNT; i++) {
         const float v = params_get(p, i);
-        memcpy(&buf[4 + 4 * i], &v, 4);   /* AVR and host are both little endian */
+        memcpy(&buf[4 + 4 * i], &v, 4); /* AVR and host are both little endian */
     }
     crc = params_crc16(buf, PARAMS_IMAGE_SIZE - 2);
     buf[PARAMS_IMAGE_SIZE - 2] = (uint8_t)(crc & 0xFFu);
@@ -202,8 +190,7 @@ static uint8_t image_blank(const uint8_t *buf)
 {
     uint8_t i;
     for (i = 0; i < PARAMS_IMAGE_SIZE; i++) {
-        if (buf[i] != 0xFFu)
-            return 0;
+        if (buf[i] != 0xFFu) return 0;
     }
     return 1;
 }
@@ -212,14 +199,12 @@ static uint8_t image_blank(const uint8_t *buf)
 static params_status_t image_check(const uint8_t *buf)
 {
     uint16_t crc;
-    if (image_blank(buf))
-        return PARAMS_EEPROM_BLANK;
-    if (buf[0] != PARAMS_MAGIC0 || buf[1] != PARAMS_MAGIC1)
-        return PARAMS_EEPROM_MAGIC;
-    if (buf[2] != PARAMS_VERSION || buf[3] != PARAM_COUNT)
-        return PARAMS_EEPROM_VERSION;
+    if (image_blank(buf)) return PARAMS_EEPROM_BLANK;
+    if (buf[0] != PARAMS_MAGIC0 || buf[1] != PARAMS_MAGIC1) return PARAMS_EEPROM_MAGIC;
+    if (buf[2] != PARAMS_VERSION || buf[3] != PARAM_COUNT) return PARAMS_EEPROM_VERSION;
     crc = params_crc16(buf, PARAMS_IMAGE_SIZE - 2);
-    if (buf[PARAMS_IMAGE_SIZE - 2] != (uint8_t)(crc & 0xFFu) || buf[PARAMS_IMAGE_SIZE - 1] != (uint8_t)(crc >> 8))
+    if (buf[PARAMS_IMAGE_SIZE - 2] != (uint8_t)(crc & 0xFFu) ||
+        buf[PARAMS_IMAGE_SIZE - 1] != (uint8_t)(crc >> 8))
         return PARAMS_EEPROM_CRC;
     return PARAMS_OK;
 }
@@ -233,21 +218,17 @@ static params_status_t image_values(params_t *p, const uint8_t *buf)
         float v;
         memcpy(&v, &buf[4 + 4 * i], 4);
         entry_load(i, &e);
-        if (value_check(&e, v) != PARAMS_OK)
-            return PARAMS_EEPROM_INVALID;
+        if (value_check(&e, v) != PARAMS_OK) return PARAMS_EEPROM_INVALID;
         *param_slot(p, e.offset) = v;
     }
-    if (tilt_check(p->tilt_limit_deg, p->tilt_resume_deg) != PARAMS_OK)
-        return PARAMS_EEPROM_INVALID;
+    if (tilt_check(p->tilt_limit_deg, p->tilt_resume_deg) != PARAMS_OK) return PARAMS_EEPROM_INVALID;
     return PARAMS_OK;
 }
 
 params_status_t params_decode(params_t *p, const uint8_t *buf, size_t size)
 {
     params_status_t st = (size < PARAMS_IMAGE_SIZE) ? PARAMS_ERR_BUFFER : image_check(buf);
-    if (st == PARAMS_OK)
-        st = image_values(p, buf);
-    if (st != PARAMS_OK)
-        params_defaults(p);
+    if (st == PARAMS_OK) st = image_values(p, buf);
+    if (st != PARAMS_OK) params_defaults(p);
     return st;
 }

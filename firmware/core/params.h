@@ -22,11 +22,11 @@
 #include "kalman.h"
 #include "pid.h"
 
-#define PARAMS_NAME_LEN 16       /* MAVLink param_id length, no NUL when full */
-#define PARAMS_UNITS_LEN 12      /* units string incl. NUL */
-#define PARAMS_VERSION 1
-#define PARAMS_MAGIC0 0x42       /* 'B' */
-#define PARAMS_MAGIC1 0x42       /* 'B' */
+#define PARAMS_NAME_LEN  16 /* MAVLink param_id length, no NUL when full */
+#define PARAMS_UNITS_LEN 12 /* units string incl. NUL */
+#define PARAMS_VERSION   1
+#define PARAMS_MAGIC0    0x42 /* 'B' */
+#define PARAMS_MAGIC1    0x42 /* 'B' */
 
 /* MAVLink MAV_PARAM_TYPE values. */
 #define PARAMS_TYPE_UINT8  1
@@ -36,53 +36,65 @@
 
 /* Indices into the table; the order is the PARAM_VALUE index and the image order. */
 enum {
-    PARAM_Q_ANGLE, PARAM_Q_GYRO, PARAM_R_ANGLE,
-    PARAM_PID_P, PARAM_PID_I, PARAM_PID_D, PARAM_PID_K, PARAM_PID_GUARD,
-    PARAM_LOOP_MS, PARAM_FILTER, PARAM_ENKF_N, PARAM_ENKF_SEED,
-    PARAM_TILT_LIMIT, PARAM_TILT_RESUME, PARAM_HIL_TIMEOUT,
-    PARAM_TELEM_HZ, PARAM_ATT_HZ,
+    PARAM_Q_ANGLE,
+    PARAM_Q_GYRO,
+    PARAM_R_ANGLE,
+    PARAM_PID_P,
+    PARAM_PID_I,
+    PARAM_PID_D,
+    PARAM_PID_K,
+    PARAM_PID_GUARD,
+    PARAM_LOOP_MS,
+    PARAM_FILTER,
+    PARAM_ENKF_N,
+    PARAM_ENKF_SEED,
+    PARAM_TILT_LIMIT,
+    PARAM_TILT_RESUME,
+    PARAM_HIL_TIMEOUT,
+    PARAM_TELEM_HZ,
+    PARAM_ATT_HZ,
     PARAM_COUNT
 };
 
-#define PARAMS_IMAGE_SIZE (4 + 4 * PARAM_COUNT + 2)   /* bytes */
+#define PARAMS_IMAGE_SIZE (4 + 4 * PARAM_COUNT + 2) /* bytes */
 
 typedef enum {
     PARAMS_OK = 0,
-    PARAMS_ERR_UNKNOWN,       /* no parameter with that name or index */
-    PARAMS_ERR_NONFINITE,     /* NaN or +-inf refused */
-    PARAMS_ERR_RANGE,         /* outside [min, max] */
-    PARAMS_ERR_NOT_INTEGER,   /* fractional value for an integer parameter */
-    PARAMS_ERR_CONFLICT,      /* TILT_RESUME must stay below TILT_LIMIT */
-    PARAMS_ERR_BUFFER,        /* image buffer too small */
-    PARAMS_EEPROM_BLANK,      /* image all 0xFF (never saved): defaults restored */
-    PARAMS_EEPROM_MAGIC,      /* not a parameter image: defaults restored */
-    PARAMS_EEPROM_VERSION,    /* other version or count: defaults restored */
-    PARAMS_EEPROM_CRC,        /* CRC mismatch: defaults restored */
-    PARAMS_EEPROM_INVALID,    /* CRC good but a value invalid: defaults restored */
+    PARAMS_ERR_UNKNOWN,     /* no parameter with that name or index */
+    PARAMS_ERR_NONFINITE,   /* NaN or +-inf refused */
+    PARAMS_ERR_RANGE,       /* outside [min, max] */
+    PARAMS_ERR_NOT_INTEGER, /* fractional value for an integer parameter */
+    PARAMS_ERR_CONFLICT,    /* TILT_RESUME must stay below TILT_LIMIT */
+    PARAMS_ERR_BUFFER,      /* image buffer too small */
+    PARAMS_EEPROM_BLANK,    /* image all 0xFF (never saved): defaults restored */
+    PARAMS_EEPROM_MAGIC,    /* not a parameter image: defaults restored */
+    PARAMS_EEPROM_VERSION,  /* other version or count: defaults restored */
+    PARAMS_EEPROM_CRC,      /* CRC mismatch: defaults restored */
+    PARAMS_EEPROM_INVALID,  /* CRC good but a value invalid: defaults restored */
     PARAMS_STATUS_COUNT
 } params_status_t;
 
 /* All parameters, in table order (the table records each field's offset). */
 typedef struct {
-    kalman_params_t kf;     /* Q_ANGLE rad^2/s, Q_GYRO rad^2/s^3, R_ANGLE rad^2 */
-    pid_params_t pid;       /* PID_P, PID_I, PID_D, PID_K, PID_GUARD */
-    float loop_ms;          /* ms, control period in normal mode */
-    float filter;           /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
-    float enkf_n;           /* EnKF members, 2..32 */
-    float enkf_seed;        /* EnKF PRNG seed */
-    float tilt_limit_deg;   /* deg, failsafe threshold */
-    float tilt_resume_deg;  /* deg, upright-again threshold */
-    float hil_timeout_ms;   /* ms of firmware time without a HIL sample */
-    float telem_hz;         /* Hz, BALANCE_STATE in normal mode */
-    float att_hz;           /* Hz, ATTITUDE in normal mode */
+    kalman_params_t kf;    /* Q_ANGLE rad^2/s, Q_GYRO rad^2/s^3, R_ANGLE rad^2 */
+    pid_params_t pid;      /* PID_P, PID_I, PID_D, PID_K, PID_GUARD */
+    float loop_ms;         /* ms, control period in normal mode */
+    float filter;          /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
+    float enkf_n;          /* EnKF members, 2..32 */
+    float enkf_seed;       /* EnKF PRNG seed */
+    float tilt_limit_deg;  /* deg, failsafe threshold */
+    float tilt_resume_deg; /* deg, upright-again threshold */
+    float hil_timeout_ms;  /* ms of firmware time without a HIL sample */
+    float telem_hz;        /* Hz, BALANCE_STATE in normal mode */
+    float att_hz;          /* Hz, ATTITUDE in normal mode */
 } params_t;
 
 /* One table row copied out of flash. */
 typedef struct {
-    char name[PARAMS_NAME_LEN + 1];   /* NUL-terminated param_id */
-    char units[PARAMS_UNITS_LEN];     /* NUL-terminated units */
-    uint8_t type;                     /* MAV_PARAM_TYPE */
-    float def, min, max;              /* in the parameter's units */
+    char name[PARAMS_NAME_LEN + 1]; /* NUL-terminated param_id */
+    char units[PARAMS_UNITS_LEN];   /* NUL-terminated units */
+    uint8_t type;                   /* MAV_PARAM_TYPE */
+    float def, min, max;            /* in the parameter's units */
 } params_info_t;
 
 /* Number of parameters (PARAM_COUNT). */

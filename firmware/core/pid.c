@@ -4,10 +4,8 @@
 
 static float pid_clamp(float x, float lo, float hi)
 {
-    if (x < lo)
-        return lo;
-    if (x > hi)
-        return hi;
+    if (x < lo) return lo;
+    if (x > hi) return hi;
     return x;
 }
 

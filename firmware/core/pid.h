@@ -20,29 +20,29 @@
 #ifndef PID_H
 #define PID_H
 
-#define PID_OUTPUT_LIMIT 255.0f   /* pwm counts */
+#define PID_OUTPUT_LIMIT 255.0f /* pwm counts */
 
 typedef enum {
     PID_OK = 0,
-    PID_SATURATED = 1,    /* K (P + I + D) was clamped to +-255 */
-    PID_NONFINITE = 2     /* NaN/inf input or sum: output forced to 0 */
+    PID_SATURATED = 1, /* K (P + I + D) was clamped to +-255 */
+    PID_NONFINITE = 2  /* NaN/inf input or sum: output forced to 0 */
 } pid_status_t;
 
 typedef struct {
-    float kp;     /* pwm per rad */
-    float ki;     /* pwm per rad*step of error sum */
-    float kd;     /* pwm per rad of error change per step */
-    float k;      /* overall gain, dimensionless */
-    float guard;  /* rad*step, clamp of the error sum */
+    float kp;    /* pwm per rad */
+    float ki;    /* pwm per rad*step of error sum */
+    float kd;    /* pwm per rad of error change per step */
+    float k;     /* overall gain, dimensionless */
+    float guard; /* rad*step, clamp of the error sum */
 } pid_params_t;
 
 typedef struct {
-    float last_error;        /* rad, previous step's error */
-    float integrated_error;  /* rad*step, clamped to +-guard */
-    float p_term;            /* pwm, before K */
-    float i_term;            /* pwm, before K */
-    float d_term;            /* pwm, before K */
-    float output;            /* pwm, -255..255 */
+    float last_error;       /* rad, previous step's error */
+    float integrated_error; /* rad*step, clamped to +-guard */
+    float p_term;           /* pwm, before K */
+    float i_term;           /* pwm, before K */
+    float d_term;           /* pwm, before K */
+    float output;           /* pwm, -255..255 */
 } pid_state_t;
 
 /* Zero the error memory and terms. */

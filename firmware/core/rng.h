@@ -15,13 +15,13 @@
 
 #include <stdint.h>
 
-#define RNG_HALF_TABLE 128              /* entries in the half-normal table */
-#define RNG_Q_SHIFT 12                  /* table entry = q * 2^-RNG_Q_SHIFT exactly */
-#define RNG_SEED_FALLBACK 2463534242UL  /* used for seed 0, a fixed point of xorshift */
+#define RNG_HALF_TABLE    128          /* entries in the half-normal table */
+#define RNG_Q_SHIFT       12           /* table entry = q * 2^-RNG_Q_SHIFT exactly */
+#define RNG_SEED_FALLBACK 2463534242UL /* used for seed 0, a fixed point of xorshift */
 
 typedef struct {
-    uint32_t state;   /* xorshift32 state (= last output), never 0 */
-    uint8_t left;     /* bytes of state not yet served, served low byte first */
+    uint32_t state; /* xorshift32 state (= last output), never 0 */
+    uint8_t left;   /* bytes of state not yet served, served low byte first */
 } rng_t;
 
 extern const float rng_half_normal[RNG_HALF_TABLE];     /* in flash on the AVR */

@@ -9,12 +9,12 @@
 #include "checks.h"
 #include "host.h"
 
-#define STX 0xFD
+#define STX              0xFD
 #define FRAME_BYTES(len) (MAVLINK_NUM_NON_PAYLOAD_BYTES + (size_t)(len))
-#define FIRMWARE_ID 1
+#define FIRMWARE_ID      1
 
 typedef struct {
-    size_t start, end;   /* input offsets: the start byte, one past the second CRC byte */
+    size_t start, end; /* input offsets: the start byte, one past the second CRC byte */
     uint64_t time_usec;
     imu_raw_t raw;
 } sample_frame_t;
@@ -25,18 +25,18 @@ typedef struct {
 
 static sample_frame_t *samples;
 static size_t sample_count;
-static command_frame_t *commands;  /* HIL-enabling DO_SET_MODE frames */
+static command_frame_t *commands; /* HIL-enabling DO_SET_MODE frames */
 static size_t command_count;
-static size_t boot_pos;            /* input offset of the last reset */
-static size_t next_sample;         /* first sample frame the next step may use */
-static uint32_t steps_answered;    /* steps since boot whose BALANCE_ACTUATOR has been sent */
+static size_t boot_pos;         /* input offset of the last reset */
+static size_t next_sample;      /* first sample frame the next step may use */
+static uint32_t steps_answered; /* steps since boot whose BALANCE_ACTUATOR has been sent */
 static uint64_t last_step_time_usec;
 
-#define PENDING_MAX 8              /* steps whose replies may still wait in the TX ring */
+#define PENDING_MAX 8 /* steps whose replies may still wait in the TX ring */
 typedef struct {
-    imu_raw_t raw;                 /* the step's sample */
-    size_t wire_pos;               /* bytes received when it ran */
-    uint32_t session;              /* HIL entries before it */
+    imu_raw_t raw;    /* the step's sample */
+    size_t wire_pos;  /* bytes received when it ran */
+    uint32_t session; /* HIL entries before it */
 } pending_step_t;
 static pending_step_t pending[PENDING_MAX]; /* steps run, not yet answered, oldest first */
 static size_t pending_count;
@@ -45,7 +45,7 @@ static uint32_t last_step_session; /* hil_session of the last step answered */
 
 static uint8_t tx_frame[FRAME_BYTES(255)];
 static size_t tx_fill;
-static uint8_t tx_seq;             /* sequence number the next frame must carry */
+static uint8_t tx_seq; /* sequence number the next frame must carry */
 
 /* CRC-16/MCRF4XX (MAVLink's X.25) of one byte, bit by bit. */
 static uint16_t crc_bitwise(uint16_t crc, uint8_t byte)
@@ -117,7 +117,8 @@ static void scan_at(const uint8_t *data, size_t size, size_t at)
     uint32_t id = frame_msgid(f);
     const mavlink_msg_entry_t *entry = mavlink_get_msg_entry(id);
     bool wanted = id == MAVLINK_MSG_ID_BALANCE_HIL_IMU || id == MAVLINK_MSG_ID_COMMAND_LONG;
-    if (!wanted || entry == NULL || (f[2] & ~MAVLINK_IFLAG_SIGNED) || !frame_crc_ok(f, f[1], entry->crc_extra)) {
+    if (!wanted || entry == NULL || (f[2] & ~MAVLINK_IFLAG_SIGNED) ||
+        !frame_crc_ok(f, f[1], entry->crc_extra)) {
         return;
     }
     mavlink_message_t msg;
@@ -225,7 +226,8 @@ static void step_answered(const mavlink_balance_actuator_t *a)
     size_t i = sample_for_step(&pending[0].raw, pending[0].wire_pos, &a->time_usec);
     if (i == SIZE_MAX) {
         host_fail("BALANCE_ACTUATOR at %llu us answers a step on a sample that no valid BALANCE_HIL_IMU "
-                  "with that time_usec carries", (unsigned long long)a->time_usec);
+                  "with that time_usec carries",
+                  (unsigned long long)a->time_usec);
     }
     next_sample = i + 1;
     last_step_time_usec = a->time_usec;

@@ -17,8 +17,10 @@ extern "C" {
 #include "balance.h"
 #include "pid.h"
 
-uint8_t __real_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out);
-uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out);
+uint8_t __real_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out);
+uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out);
 pid_status_t __real_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad);
 pid_status_t __wrap_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad);
 }
@@ -64,7 +66,8 @@ static void step_output_check(const balance_out_t *out)
     }
 }
 
-uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out)
+uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out)
 {
     if (!host_hil_selected()) {
         host_fail("control step outside HIL mode (this bench's normal mode has no IMU)");
@@ -75,11 +78,12 @@ uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *ra
     return flags;
 }
 
-static bool pid_inputs_finite(const pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad)
+static bool pid_inputs_finite(const pid_state_t *s, const pid_params_t *p, float target_rad,
+                              float measurement_rad)
 {
     return isfinite(target_rad) && isfinite(measurement_rad) && isfinite(s->integrated_error) &&
-           isfinite(s->last_error) && isfinite(p->kp) && isfinite(p->ki) && isfinite(p->kd) && isfinite(p->k) &&
-           isfinite(p->guard);
+           isfinite(s->last_error) && isfinite(p->kp) && isfinite(p->ki) && isfinite(p->kd) &&
+           isfinite(p->k) && isfinite(p->guard);
 }
 
 pid_status_t __wrap_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad)

@@ -9,8 +9,8 @@
 #include "hal.h"
 #include "host.h"
 
-#define HOST_I2C_ERR_NACK 2 /* Wire's endTransmission: address not acknowledged */
-#define HOST_STACK_FREE 600 /* bytes, a plausible figure: the host has no AVR stack */
+#define HOST_I2C_ERR_NACK 2   /* Wire's endTransmission: address not acknowledged */
+#define HOST_STACK_FREE   600 /* bytes, a plausible figure: the host has no AVR stack */
 
 volatile bool host_irq_enabled; /* off at reset: interrupts stay off until the Arduino init's sei */
 

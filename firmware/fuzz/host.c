@@ -18,9 +18,9 @@ uint8_t host_eeprom[HOST_EEPROM_BYTES];
 static const uint8_t *wire_data;
 static size_t wire_size;
 static size_t wire_pos;
-static uint64_t wire_ns;       /* now */
-static uint64_t last_byte_ns;  /* arrival of the last byte delivered */
-static uint64_t boot_ns;       /* the chip's last reset */
+static uint64_t wire_ns;      /* now */
+static uint64_t last_byte_ns; /* arrival of the last byte delivered */
+static uint64_t boot_ns;      /* the chip's last reset */
 
 void host_wire_begin(const uint8_t *data, size_t size)
 {
@@ -113,7 +113,7 @@ extern char __start_fw_ram_data[] __attribute__((weak)), __stop_fw_ram_data[] __
 /* Byte copy that AddressSanitizer leaves alone: the sections hold its redzones, which stay
  * poisoned for the firmware's own accesses. */
 __attribute__((no_sanitize("address"))) static void ram_copy(volatile char *dst, const volatile char *src,
-                                                              size_t n)
+                                                             size_t n)
 {
     for (size_t i = 0; i < n; i++) {
         dst[i] = src != NULL ? src[i] : 0;

@@ -6,22 +6,22 @@
 #include "i2c.h"
 
 /* Registers (datasheet register map). */
-#define ADXL_DEVID 0x00
-#define ADXL_BW_RATE 0x2C
-#define ADXL_POWER_CTL 0x2D
-#define ADXL_DATA_FORMAT 0x31
-#define ADXL_DATAX0 0x32
-#define ADXL_RATE_100HZ 0x0A
-#define ADXL_MEASURE 0x08
+#define ADXL_DEVID        0x00
+#define ADXL_BW_RATE      0x2C
+#define ADXL_POWER_CTL    0x2D
+#define ADXL_DATA_FORMAT  0x31
+#define ADXL_DATAX0       0x32
+#define ADXL_RATE_100HZ   0x0A
+#define ADXL_MEASURE      0x08
 #define ADXL_FULL_RES_16G 0x0B /* FULL_RES, +-16 g: 3.9 mg/LSB */
-#define ADXL_DEVID_VALUE 0xE5
+#define ADXL_DEVID_VALUE  0xE5
 
 /* The setup, written in this order by adxl345_begin (measuring starts with POWER_CTL,
  * last) and read back by adxl345_setup_intact. */
 static const i2c_setting_t ADXL_SETUP[] PROGMEM = {
-    { ADXL_BW_RATE, ADXL_RATE_100HZ },
-    { ADXL_DATA_FORMAT, ADXL_FULL_RES_16G },
-    { ADXL_POWER_CTL, ADXL_MEASURE },
+    {ADXL_BW_RATE, ADXL_RATE_100HZ},
+    {ADXL_DATA_FORMAT, ADXL_FULL_RES_16G},
+    {ADXL_POWER_CTL, ADXL_MEASURE},
 };
 #define ADXL_SETUP_ROWS (sizeof(ADXL_SETUP) / sizeof(ADXL_SETUP[0]))
 

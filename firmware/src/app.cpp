@@ -173,7 +173,8 @@ static bool handle_message(const link_msg_t *m)
         }
         return false;
     case LINK_MSG_COMMAND_LONG:
-        if (addressed_to_us(m->payload.command_long.target_system, m->payload.command_long.target_component)) {
+        if (addressed_to_us(m->payload.command_long.target_system,
+                            m->payload.command_long.target_component)) {
             on_command(&m->payload.command_long, m->sysid, m->compid);
         }
         return false;

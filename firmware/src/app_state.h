@@ -25,7 +25,7 @@ typedef struct {
     uint16_t stack_free;        /* bytes, hal_stack_free at the last HEARTBEAT or HIL entry */
     uint32_t next_heartbeat_ms; /* the own clock's next HEARTBEAT (normal mode, HIL with the link lost) */
     bool hil_mode;
-    bool booted;                /* the first HEARTBEAT (MAV_STATE_BOOT) has gone out */
+    bool booted; /* the first HEARTBEAT (MAV_STATE_BOOT) has gone out */
 } app_state_t;
 
 extern app_state_t app;

@@ -16,15 +16,14 @@ void boot_stop_watchdog(void)
 
 void boot_paint_stack(void)
 {
-    __asm__ volatile(
-        "    ldi r30, lo8(_end)      \n"
-        "    ldi r31, hi8(_end)      \n"
-        "    ldi r24, 0xC5           \n" /* STACK_PAINT in hal_avr.cpp */
-        "    ldi r25, hi8(__stack)   \n"
-        "1:  st Z+, r24              \n"
-        "    cpi r30, lo8(__stack)   \n"
-        "    cpc r31, r25            \n"
-        "    brlo 1b                 \n"
-        "    breq 1b                 \n"
-        ::: "r24", "r25", "r30", "r31", "memory");
+    __asm__ volatile("    ldi r30, lo8(_end)      \n"
+                     "    ldi r31, hi8(_end)      \n"
+                     "    ldi r24, 0xC5           \n" /* STACK_PAINT in hal_avr.cpp */
+                     "    ldi r25, hi8(__stack)   \n"
+                     "1:  st Z+, r24              \n"
+                     "    cpi r30, lo8(__stack)   \n"
+                     "    cpc r31, r25            \n"
+                     "    brlo 1b                 \n"
+                     "    breq 1b                 \n" ::
+                         : "r24", "r25", "r30", "r31", "memory");
 }

@@ -57,8 +57,8 @@ uint16_t hal_step_timer_us(void);
 
 /* Marks for the simavr harness's per-step cycle count: a window opens, then closes as a
  * control step, or is discarded when it held none (a parameter frame, a bad frame). */
-#define HAL_MARK_CLOSE 0x00
-#define HAL_MARK_OPEN 0x01
+#define HAL_MARK_CLOSE   0x00
+#define HAL_MARK_OPEN    0x01
 #define HAL_MARK_DISCARD 0xFF
 /* Write a mark (HAL_MARK_*): one cycle on the chip. */
 void hal_step_mark(uint8_t mark);

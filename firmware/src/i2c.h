@@ -11,7 +11,7 @@ extern "C" {
 #endif
 
 #define I2C_ERR_WRONG_ID 6 /* a device answered with the wrong identity */
-#define I2C_ERR_SHORT 7    /* fewer bytes than requested */
+#define I2C_ERR_SHORT    7 /* fewer bytes than requested */
 
 /* One register and the value a driver's setup writes into it. */
 typedef struct {

@@ -4,7 +4,7 @@
 
 #include "i2c.h"
 
-#define I2C_CLOCK_HZ 400000UL
+#define I2C_CLOCK_HZ   400000UL
 #define I2C_TIMEOUT_US 3000UL
 
 void i2c_begin(void)

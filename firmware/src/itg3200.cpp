@@ -6,21 +6,21 @@
 #include "itg3200.h"
 
 /* Registers (datasheet section 8). */
-#define ITG_WHO_AM_I 0x00
-#define ITG_SMPLRT_DIV 0x15
-#define ITG_DLPF_FS 0x16
+#define ITG_WHO_AM_I    0x00
+#define ITG_SMPLRT_DIV  0x15
+#define ITG_DLPF_FS     0x16
 #define ITG_GYRO_XOUT_H 0x1D
-#define ITG_PWR_MGM 0x3E
-#define ITG_FS_2000DPS 0x18 /* FS_SEL = 3: +-2000 deg/s, 14.375 LSB per deg/s */
-#define ITG_DLPF_42HZ 0x03  /* 42 Hz low-pass, 1 kHz internal rate */
-#define ITG_CLK_PLL_X 0x01  /* PLL with the X gyro as reference */
-#define ITG_ID_MASK 0x7E    /* WHO_AM_I bits 6..1 are the address bits 6..1 */
+#define ITG_PWR_MGM     0x3E
+#define ITG_FS_2000DPS  0x18 /* FS_SEL = 3: +-2000 deg/s, 14.375 LSB per deg/s */
+#define ITG_DLPF_42HZ   0x03 /* 42 Hz low-pass, 1 kHz internal rate */
+#define ITG_CLK_PLL_X   0x01 /* PLL with the X gyro as reference */
+#define ITG_ID_MASK     0x7E /* WHO_AM_I bits 6..1 are the address bits 6..1 */
 
 /* The setup, written in this order by itg3200_begin and read back by itg3200_setup_intact. */
 static const i2c_setting_t ITG_SETUP[] PROGMEM = {
-    { ITG_PWR_MGM, ITG_CLK_PLL_X },
-    { ITG_SMPLRT_DIV, 9 }, /* 1 kHz / 10 = 100 Hz */
-    { ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ },
+    {ITG_PWR_MGM, ITG_CLK_PLL_X},
+    {ITG_SMPLRT_DIV, 9}, /* 1 kHz / 10 = 100 Hz */
+    {ITG_DLPF_FS, ITG_FS_2000DPS | ITG_DLPF_42HZ},
 };
 #define ITG_SETUP_ROWS (sizeof(ITG_SETUP) / sizeof(ITG_SETUP[0]))
 

@@ -190,9 +190,15 @@ void link_send(uint32_t msgid, const void *payload, uint8_t payload_bytes, uint8
 {
     const uint8_t *p = (const uint8_t *)payload;
     uint8_t len = trimmed_len(p, payload_bytes);
-    const uint8_t header[MAVLINK_CORE_HEADER_LEN] = {
-        len, 0, 0, tx_seq++, LINK_SYSTEM_ID, LINK_COMPONENT_ID, /* not signed, no compat flags */
-        (uint8_t)msgid, (uint8_t)(msgid >> 8), (uint8_t)(msgid >> 16)};
+    const uint8_t header[MAVLINK_CORE_HEADER_LEN] = {len,
+                                                     0,
+                                                     0,
+                                                     tx_seq++,
+                                                     LINK_SYSTEM_ID,
+                                                     LINK_COMPONENT_ID, /* not signed, no compat flags */
+                                                     (uint8_t)msgid,
+                                                     (uint8_t)(msgid >> 8),
+                                                     (uint8_t)(msgid >> 16)};
     uart_tx_reserve((uint8_t)(len + MAVLINK_NUM_NON_PAYLOAD_BYTES));
     uart_tx_put(MAVLINK_STX);
     uint16_t crc = uart_tx_put_crc(header, sizeof(header), X25_INIT_CRC);

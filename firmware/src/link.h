@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define LINK_SYSTEM_ID 1
+#define LINK_SYSTEM_ID    1
 #define LINK_COMPONENT_ID 1 /* MAV_COMP_ID_AUTOPILOT1 */
 
 /* The messages the link receives; any other is dropped as an error. */

@@ -12,22 +12,23 @@ typedef struct {
     uint8_t crc_extra;
 } rx_entry_t;
 
-#define ENTRY(NAME)                                                                                           \
-    {                                                                                                         \
-        {(uint8_t)MAVLINK_MSG_ID_##NAME, (uint8_t)(MAVLINK_MSG_ID_##NAME >> 8),                               \
-         (uint8_t)((uint32_t)MAVLINK_MSG_ID_##NAME >> 16)},                                                   \
-            MAVLINK_MSG_ID_##NAME##_CRC                                                                       \
+#define ENTRY(NAME)                                                             \
+    {                                                                           \
+        {(uint8_t)MAVLINK_MSG_ID_##NAME, (uint8_t)(MAVLINK_MSG_ID_##NAME >> 8), \
+         (uint8_t)((uint32_t)MAVLINK_MSG_ID_##NAME >> 16)},                     \
+            MAVLINK_MSG_ID_##NAME##_CRC                                         \
     }
 /* Only what the firmware receives, in link_msg_id_t's order; any other id ends its frame
  * as an error. The sample comes first: the interrupt's lookup then finds it at once. */
 static const rx_entry_t rx_entries[] FLASH_TABLE = {
-    ENTRY(BALANCE_HIL_IMU), ENTRY(PARAM_REQUEST_READ), ENTRY(PARAM_REQUEST_LIST), ENTRY(PARAM_SET),
-    ENTRY(COMMAND_LONG),
+    ENTRY(BALANCE_HIL_IMU), ENTRY(PARAM_REQUEST_READ), ENTRY(PARAM_REQUEST_LIST),
+    ENTRY(PARAM_SET),       ENTRY(COMMAND_LONG),
 };
 /* The full payload length of each, in the same order. */
 static const uint8_t rx_full_lens[] FLASH_TABLE = {
-    MAVLINK_MSG_ID_BALANCE_HIL_IMU_LEN, MAVLINK_MSG_ID_PARAM_REQUEST_READ_LEN, MAVLINK_MSG_ID_PARAM_REQUEST_LIST_LEN,
-    MAVLINK_MSG_ID_PARAM_SET_LEN, MAVLINK_MSG_ID_COMMAND_LONG_LEN,
+    MAVLINK_MSG_ID_BALANCE_HIL_IMU_LEN,    MAVLINK_MSG_ID_PARAM_REQUEST_READ_LEN,
+    MAVLINK_MSG_ID_PARAM_REQUEST_LIST_LEN, MAVLINK_MSG_ID_PARAM_SET_LEN,
+    MAVLINK_MSG_ID_COMMAND_LONG_LEN,
 };
 #define RX_ENTRIES (sizeof(rx_entries) / sizeof(rx_entries[0]))
 static_assert(sizeof(rx_full_lens) == RX_ENTRIES, "one length per received message");
@@ -97,8 +98,8 @@ static inline __attribute__((always_inline)) void rx_msgid_done(uint8_t id2)
     uint8_t len = link_rx.len;
     if (room < (uint8_t)(LINK_RX_RECORD_HEADER_BYTES + len)) {
         rx_drop(&link_rx.overruns); /* the main loop is behind: drop the frame, skip its bytes */
-        link_rx.left =
-            (uint8_t)(len + MAVLINK_NUM_CHECKSUM_BYTES + (link_rx.is_signed ? MAVLINK_SIGNATURE_BLOCK_LEN : 0));
+        link_rx.left = (uint8_t)(len + MAVLINK_NUM_CHECKSUM_BYTES +
+                                 (link_rx.is_signed ? MAVLINK_SIGNATURE_BLOCK_LEN : 0));
         link_rx.state = FRAME_SKIP;
         return;
     }

@@ -40,8 +40,8 @@ enum link_rx_frame_state {
     FRAME_SKIP
 };
 
-#define LINK_RX_RING_BYTES 128 /* a power of two; a burst of seven PARAM_REQUEST_LISTs takes 42 */
-#define LINK_RX_MASK (LINK_RX_RING_BYTES - 1)
+#define LINK_RX_RING_BYTES          128 /* a power of two; a burst of seven PARAM_REQUEST_LISTs takes 42 */
+#define LINK_RX_MASK                (LINK_RX_RING_BYTES - 1)
 #define LINK_RX_RECORD_HEADER_BYTES 4
 
 /* The receiver's state. The interrupt writes head (end of the committed records), state,
@@ -51,18 +51,18 @@ typedef struct {
     uint8_t ring[LINK_RX_RING_BYTES];
     volatile uint8_t head;
     volatile uint8_t tail;
-    volatile uint8_t state;      /* enum link_rx_frame_state */
-    volatile uint8_t bytes;      /* bytes received, modulo 256: the main loop's frame wait watches it */
-    volatile uint16_t errors;    /* frames dropped: bad CRC, unknown id, overlong, bad flags, cut off */
-    volatile uint16_t overruns;  /* good frames dropped because the ring was full */
+    volatile uint8_t state;     /* enum link_rx_frame_state */
+    volatile uint8_t bytes;     /* bytes received, modulo 256: the main loop's frame wait watches it */
+    volatile uint16_t errors;   /* frames dropped: bad CRC, unknown id, overlong, bad flags, cut off */
+    volatile uint16_t overruns; /* good frames dropped because the ring was full */
     uint16_t crc;
-    uint8_t len;                 /* payload length from the header */
-    uint8_t left;                /* payload (or skipped) bytes still to come */
-    uint8_t pos;                 /* ring index of the next payload byte */
-    uint8_t is_signed;           /* MAVLINK_IFLAG_SIGNED: 13 signature bytes follow the CRC */
+    uint8_t len;                  /* payload length from the header */
+    uint8_t left;                 /* payload (or skipped) bytes still to come */
+    uint8_t pos;                  /* ring index of the next payload byte */
+    uint8_t is_signed;            /* MAVLINK_IFLAG_SIGNED: 13 signature bytes follow the CRC */
     uint8_t header[FRAME_MSGID2]; /* header bytes by their state: the fast path stores COMPAT..MSGID1 */
     uint8_t crc_extra;
-    bool owns_window;            /* this frame's start byte opened the cycle window */
+    bool owns_window; /* this frame's start byte opened the cycle window */
 } link_rx_t;
 
 extern link_rx_t link_rx;

@@ -30,7 +30,8 @@ extern const uint16_t mavlink_crc_table[256] FLASH_TABLE;
 /* Accumulate one byte into a CRC-16/MCRF4XX (same result as checksum.h's version). */
 static inline __attribute__((always_inline)) void crc_accumulate(uint8_t data, uint16_t *crc_accum)
 {
-    *crc_accum = (uint16_t)((*crc_accum >> 8) ^ flash_read_word(&mavlink_crc_table[(uint8_t)(data ^ *crc_accum)]));
+    *crc_accum =
+        (uint16_t)((*crc_accum >> 8) ^ flash_read_word(&mavlink_crc_table[(uint8_t)(data ^ *crc_accum)]));
 }
 
 #include "mavlink_types.h"

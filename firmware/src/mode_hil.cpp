@@ -13,7 +13,7 @@ static struct {
     uint32_t last_sample_ms;    /* hal_time_ms when the last sample came */
     bool have_prev;
     bool link_lost;
-    uint8_t refused_stamps;     /* samples refused for their stamp (BAD_DT) in a row */
+    uint8_t refused_stamps; /* samples refused for their stamp (BAD_DT) in a row */
 } hil;
 
 static void reply(void)

@@ -11,18 +11,18 @@ extern "C" {
 
 /* A reconfigured ADXL345 gives its first data 1/ODR + 1.1 ms later (datasheet: 11.1 ms at
  * 100 Hz), so the step after a repair can still read 0: a chip is dead only after this many. */
-#define ACCEL_DEAD_STEPS 10
+#define ACCEL_DEAD_STEPS  10
 #define STEP_QUIET_MAX_US 2000UL /* no periodic telemetry this close before a step */
 
 static struct {
-    clock64_t clock;           /* the last step's micros() and its stamp, carried past the 71.6 min wrap */
+    clock64_t clock; /* the last step's micros() and its stamp, carried past the 71.6 min wrap */
     uint32_t next_step_us;
     uint32_t next_state_ms;
     uint32_t next_attitude_ms;
-    uint8_t imu_error;         /* last I2C error, 0 = IMU present */
-    bool imu_verify_due;       /* read the IMU's setup back before the next telemetry */
-    uint8_t accel_zero_steps;  /* steps in a row whose accelerometer read 0 on every axis */
-    bool accel_dead_said;      /* ...ACCEL_DEAD_STEPS of them with the setup intact: said once */
+    uint8_t imu_error;        /* last I2C error, 0 = IMU present */
+    bool imu_verify_due;      /* read the IMU's setup back before the next telemetry */
+    uint8_t accel_zero_steps; /* steps in a row whose accelerometer read 0 on every axis */
+    bool accel_dead_said;     /* ...ACCEL_DEAD_STEPS of them with the setup intact: said once */
 } normal;
 
 /* The period LOOP_MS in us. */
@@ -96,8 +96,9 @@ static void step(uint32_t now_us)
         normal.accel_zero_steps = normal.accel_zero_steps < 255 ? normal.accel_zero_steps + 1 : 255;
         hal_motor_write(0, 0);
         app.out_flags = BALANCE_STATUS_IMU_RESET | BALANCE_STATUS_MOTORS_OFF;
-        normal.imu_verify_due = normal.imu_verify_due || !normal.accel_dead_said; /* configured again right after this step */
-        telemetry_raw_imu(stamp_us, &raw); /* what was read, for the record */
+        normal.imu_verify_due =
+            normal.imu_verify_due || !normal.accel_dead_said; /* configured again right after this step */
+        telemetry_raw_imu(stamp_us, &raw);                    /* what was read, for the record */
         hal_step_mark(HAL_MARK_DISCARD);
         return;
     }

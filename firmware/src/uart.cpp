@@ -32,38 +32,37 @@ void uart_begin(uint32_t baud_bps)
  * saves eight); the empty check comes first, so an enable that raced a drain is harmless. */
 ISR(USART_UDRE_vect, ISR_NAKED)
 {
-    __asm__ volatile(
-        "    push r24                 \n"
-        "    in   r24, __SREG__       \n"
-        "    push r24                 \n"
-        "    push r30                 \n"
-        "    push r31                 \n"
-        "    lds  r30, %[tail]        \n"
-        "    lds  r24, %[head]        \n"
-        "    cp   r30, r24            \n"
-        "    breq 1f                  \n"
-        "    ldi  r31, 0              \n"
-        "    subi r30, lo8(-(%[buf])) \n"
-        "    sbci r31, hi8(-(%[buf])) \n"
-        "    ld   r24, Z              \n"
-        "    sts  %[udr], r24         \n"
-        "    lds  r24, %[tail]        \n"
-        "    inc  r24                 \n"
-        "    andi r24, %[mask]        \n"
-        "    sts  %[tail], r24        \n"
-        "    rjmp 2f                  \n"
-        "1:  ldi  r24, %[idle]        \n"
-        "    sts  %[ucsrb], r24       \n"
-        "2:  pop  r31                 \n"
-        "    pop  r30                 \n"
-        "    pop  r24                 \n"
-        "    out  __SREG__, r24       \n"
-        "    pop  r24                 \n"
-        "    reti                     \n"
-        :
-        : [tail] "i"(&uart_tx_tail), [head] "i"(&uart_tx_head), [buf] "i"(uart_tx_buf),
-          [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
-          [mask] "M"(TX_MASK), [idle] "M"(UART_UCSR0B_TX_IDLE));
+    __asm__ volatile("    push r24                 \n"
+                     "    in   r24, __SREG__       \n"
+                     "    push r24                 \n"
+                     "    push r30                 \n"
+                     "    push r31                 \n"
+                     "    lds  r30, %[tail]        \n"
+                     "    lds  r24, %[head]        \n"
+                     "    cp   r30, r24            \n"
+                     "    breq 1f                  \n"
+                     "    ldi  r31, 0              \n"
+                     "    subi r30, lo8(-(%[buf])) \n"
+                     "    sbci r31, hi8(-(%[buf])) \n"
+                     "    ld   r24, Z              \n"
+                     "    sts  %[udr], r24         \n"
+                     "    lds  r24, %[tail]        \n"
+                     "    inc  r24                 \n"
+                     "    andi r24, %[mask]        \n"
+                     "    sts  %[tail], r24        \n"
+                     "    rjmp 2f                  \n"
+                     "1:  ldi  r24, %[idle]        \n"
+                     "    sts  %[ucsrb], r24       \n"
+                     "2:  pop  r31                 \n"
+                     "    pop  r30                 \n"
+                     "    pop  r24                 \n"
+                     "    out  __SREG__, r24       \n"
+                     "    pop  r24                 \n"
+                     "    reti                     \n"
+                     :
+                     : [tail] "i"(&uart_tx_tail), [head] "i"(&uart_tx_head), [buf] "i"(uart_tx_buf),
+                       [udr] "n"(_SFR_MEM_ADDR(UDR0)), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)),
+                       [mask] "M"(TX_MASK), [idle] "M"(UART_UCSR0B_TX_IDLE));
 }
 
 void uart_tx_start(void)
@@ -85,32 +84,31 @@ uint16_t uart_tx_put_crc(const uint8_t *src, uint8_t n_bytes, uint16_t crc)
 {
     uint8_t head = uart_tx_head;
     uint8_t busy = UART_UCSR0B_TX_BUSY;
-    __asm__ volatile(
-        "1:  ld   __tmp_reg__, %a[src]+     \n"
-        "    mov  r30, %[head]              \n"
-        "    ldi  r31, 0                    \n"
-        "    subi r30, lo8(-(%[buf]))       \n"
-        "    sbci r31, hi8(-(%[buf]))       \n"
-        "    st   Z, __tmp_reg__            \n"
-        "    inc  %[head]                   \n"
-        "    andi %[head], %[mask]          \n"
-        "    sts  %[head_var], %[head]      \n"
-        "    sts  %[ucsrb], %[busy]         \n"
-        "    eor  __tmp_reg__, %A[crc]      \n"
-        "    mov  r30, __tmp_reg__          \n"
-        "    ldi  r31, 0                    \n"
-        "    lsl  r30                       \n"
-        "    rol  r31                       \n"
-        "    subi r30, lo8(-(%[table]))     \n"
-        "    sbci r31, hi8(-(%[table]))     \n"
-        "    lpm  %A[crc], Z+               \n"
-        "    eor  %A[crc], %B[crc]          \n"
-        "    lpm  %B[crc], Z                \n"
-        "    dec  %[n]                      \n"
-        "    brne 1b                        \n"
-        : [src] "+e"(src), [n] "+r"(n_bytes), [crc] "+r"(crc), [head] "+d"(head)
-        : [busy] "r"(busy), [buf] "i"(uart_tx_buf), [table] "i"(mavlink_crc_table),
-          [head_var] "i"(&uart_tx_head), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [mask] "M"(TX_MASK)
-        : "r30", "r31", "memory");
+    __asm__ volatile("1:  ld   __tmp_reg__, %a[src]+     \n"
+                     "    mov  r30, %[head]              \n"
+                     "    ldi  r31, 0                    \n"
+                     "    subi r30, lo8(-(%[buf]))       \n"
+                     "    sbci r31, hi8(-(%[buf]))       \n"
+                     "    st   Z, __tmp_reg__            \n"
+                     "    inc  %[head]                   \n"
+                     "    andi %[head], %[mask]          \n"
+                     "    sts  %[head_var], %[head]      \n"
+                     "    sts  %[ucsrb], %[busy]         \n"
+                     "    eor  __tmp_reg__, %A[crc]      \n"
+                     "    mov  r30, __tmp_reg__          \n"
+                     "    ldi  r31, 0                    \n"
+                     "    lsl  r30                       \n"
+                     "    rol  r31                       \n"
+                     "    subi r30, lo8(-(%[table]))     \n"
+                     "    sbci r31, hi8(-(%[table]))     \n"
+                     "    lpm  %A[crc], Z+               \n"
+                     "    eor  %A[crc], %B[crc]          \n"
+                     "    lpm  %B[crc], Z                \n"
+                     "    dec  %[n]                      \n"
+                     "    brne 1b                        \n"
+                     : [src] "+e"(src), [n] "+r"(n_bytes), [crc] "+r"(crc), [head] "+d"(head)
+                     : [busy] "r"(busy), [buf] "i"(uart_tx_buf), [table] "i"(mavlink_crc_table),
+                       [head_var] "i"(&uart_tx_head), [ucsrb] "n"(_SFR_MEM_ADDR(UCSR0B)), [mask] "M"(TX_MASK)
+                     : "r30", "r31", "memory");
     return crc;
 }

@@ -31,26 +31,26 @@
 #ifndef BAUD
 #define BAUD 1000000UL
 #endif
-#define UBRR_VALUE ((F_CPU + 4UL * (BAUD)) / (8UL * (BAUD)) - 1UL)	/* U2X0 = 1 */
+#define UBRR_VALUE ((F_CPU + 4UL * (BAUD)) / (8UL * (BAUD)) - 1UL) /* U2X0 = 1 */
 #ifndef BUSY_CYCLES
 #define BUSY_CYCLES 10000UL
 #endif
-#define HALF_BUSY_CYCLES 8000UL	/* half of a 1.024 ms Timer0 tick at 16 MHz (16,384) */
+#define HALF_BUSY_CYCLES 8000UL /* half of a 1.024 ms Timer0 tick at 16 MHz (16,384) */
 #ifndef BOOT_BURST_BYTES
 #define BOOT_BURST_BYTES 0
 #endif
 
-#define RING_MASK 63u
-#define STEP_BUSY 1
+#define RING_MASK  63u
+#define STEP_BUSY  1
 #define STEP_BURST 2
 
 static volatile uint8_t rx_buf[RING_MASK + 1], tx_buf[RING_MASK + 1];
 static volatile uint8_t rx_head, rx_tail, tx_head, tx_tail;
-static volatile uint16_t burst_unsent;	/* burst bytes not yet written to UDR0 */
+static volatile uint16_t burst_unsent; /* burst bytes not yet written to UDR0 */
 static volatile uint32_t timer0_overflows;
-static volatile uint8_t command_active;	/* the RX ISR routes bytes to main, not to echo */
+static volatile uint8_t command_active; /* the RX ISR routes bytes to main, not to echo */
 static uint16_t burst_unqueued;
-static uint8_t burst_pattern;	/* next burst byte: ' '..'~' cyclically */
+static uint8_t burst_pattern; /* next burst byte: ' '..'~' cyclically */
 
 /* Queues one byte for sending from an ISR (the ring has room at line rate). Inlined: a call
  * would cost the RX ISR the call-clobbered registers, and a 1 Mbaud echo would fall behind. */
@@ -90,8 +90,7 @@ ISR(USART_UDRE_vect)
 	}
 	UDR0 = tx_buf[tx_tail];
 	tx_tail = (tx_tail + 1) & RING_MASK;
-	if (burst_unsent && --burst_unsent == 0)
-		GPIOR0 = 0;
+	if (burst_unsent && --burst_unsent == 0) GPIOR0 = 0;
 }
 
 /* Timer0 overflow: counts 1.024 ms ticks (prescaler 64). */
@@ -113,8 +112,14 @@ static void idle_unless(uint8_t has_work)
 	sei();
 }
 
-static uint8_t tx_full(void) { return ((tx_head + 1) & RING_MASK) == tx_tail; }
-static uint8_t rx_empty(void) { return rx_head == rx_tail; }
+static uint8_t tx_full(void)
+{
+	return ((tx_head + 1) & RING_MASK) == tx_tail;
+}
+static uint8_t rx_empty(void)
+{
+	return rx_head == rx_tail;
+}
 
 /* Queues one byte if the TX ring has room; atomic, since the RX ISR also queues (echo). */
 static uint8_t tx_try_put(uint8_t byte)
@@ -151,8 +156,7 @@ static void pump_burst(void)
 /* Starts a burst of len bytes, timed as step STEP_BURST. */
 static void start_burst(uint16_t len)
 {
-	if (!len)
-		return;
+	if (!len) return;
 	burst_pattern = ' ';
 	burst_unqueued = len;
 	burst_unsent = len;
@@ -164,8 +168,7 @@ static uint8_t rx_get(void)
 {
 	for (;;) {
 		pump_burst();
-		if (!rx_empty())
-			break;
+		if (!rx_empty()) break;
 		idle_unless(!rx_empty() || (burst_unqueued && !tx_full()));
 	}
 	uint8_t byte = rx_buf[rx_tail];
@@ -194,7 +197,7 @@ static void busy_step(void)
 static void busy_with_interrupts(uint8_t thousands)
 {
 	cli();
-	GTCCR = _BV(PSRSYNC);	/* Timer0 from zero, prescaler restarted: time counts from here */
+	GTCCR = _BV(PSRSYNC); /* Timer0 from zero, prescaler restarted: time counts from here */
 	TCNT0 = 0;
 	TIFR0 = _BV(TOV0);
 	uint32_t before = timer0_overflows;
@@ -216,7 +219,7 @@ static void busy_with_interrupts(uint8_t thousands)
 static void half_busy(uint16_t ticks)
 {
 	while (ticks--) {
-		uint8_t tick = (uint8_t)timer0_overflows;	/* its low byte: one load, atomic */
+		uint8_t tick = (uint8_t)timer0_overflows; /* its low byte: one load, atomic */
 		__builtin_avr_delay_cycles(HALF_BUSY_CYCLES);
 		while ((uint8_t)timer0_overflows == tick)
 			idle_unless(0);
@@ -230,8 +233,7 @@ static uint8_t __attribute__((noinline)) recurse(uint8_t depth)
 	volatile uint8_t frame[16];
 	frame[0] = depth;
 	frame[15] = depth;
-	if (depth)
-		return (uint8_t)(recurse(depth - 1) + frame[15]);
+	if (depth) return (uint8_t)(recurse(depth - 1) + frame[15]);
 	return frame[0];
 }
 
@@ -250,8 +252,7 @@ static void send_ticks(void)
 static void end_command_if_idle(void)
 {
 	cli();
-	if (rx_empty())
-		command_active = 0;
+	if (rx_empty()) command_active = 0;
 	sei();
 }
 
@@ -269,19 +270,56 @@ static void run_command(uint8_t command)
 {
 	uint8_t a, b;
 	switch (command) {
-	case 'B': a = rx_get(); b = rx_get(); start_burst((uint16_t)(a << 8 | b)); break;
-	case 'S': for (a = rx_get(); a; a--) busy_step(); tx_put('s'); break;
-	case 'W': a = rx_get(); b = rx_get(); eeprom_write_byte((uint8_t *)(uintptr_t)a, b); tx_put('w'); break;
-	case 'R': a = rx_get(); tx_put('r'); tx_put(eeprom_read_byte((const uint8_t *)(uintptr_t)a)); break;
+	case 'B':
+		a = rx_get();
+		b = rx_get();
+		start_burst((uint16_t)(a << 8 | b));
+		break;
+	case 'S':
+		for (a = rx_get(); a; a--)
+			busy_step();
+		tx_put('s');
+		break;
+	case 'W':
+		a = rx_get();
+		b = rx_get();
+		eeprom_write_byte((uint8_t *)(uintptr_t)a, b);
+		tx_put('w');
+		break;
+	case 'R':
+		a = rx_get();
+		tx_put('r');
+		tx_put(eeprom_read_byte((const uint8_t *)(uintptr_t)a));
+		break;
 	case 'T': send_ticks(); break;
-	case 'D': a = rx_get(); recurse(a); tx_put('d'); break;
+	case 'D':
+		a = rx_get();
+		recurse(a);
+		tx_put('d');
+		break;
 	case 'L': busy_with_interrupts(rx_get()); break;
-	case 'H': a = rx_get(); b = rx_get(); half_busy((uint16_t)(a << 8 | b)); break;
-	case 'C': cli(); sleep_enable(); sleep_cpu(); break;
+	case 'H':
+		a = rx_get();
+		b = rx_get();
+		half_busy((uint16_t)(a << 8 | b));
+		break;
+	case 'C':
+		cli();
+		sleep_enable();
+		sleep_cpu();
+		break;
 	case 'X': *(volatile uint8_t *)0x4000 = 1; break;
-	case 'M': a = rx_get(); motor_pwm(a); tx_put('m'); break;
-	case 'K': GPIOR0 = 1; GPIOR0 = 0xFF; tx_put('k'); break;
-	default: tx_put(command); break;	/* other letters: echoed like data */
+	case 'M':
+		a = rx_get();
+		motor_pwm(a);
+		tx_put('m');
+		break;
+	case 'K':
+		GPIOR0 = 1;
+		GPIOR0 = 0xFF;
+		tx_put('k');
+		break;
+	default: tx_put(command); break; /* other letters: echoed like data */
 	}
 }
 
@@ -289,9 +327,9 @@ int main(void)
 {
 	UCSR0A = _BV(U2X0);
 	UBRR0 = UBRR_VALUE;
-	UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);	/* 8N1 */
+	UCSR0C = _BV(UCSZ01) | _BV(UCSZ00); /* 8N1 */
 	UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
-	TCCR0B = _BV(CS01) | _BV(CS00);		/* clk/64 */
+	TCCR0B = _BV(CS01) | _BV(CS00); /* clk/64 */
 	TIMSK0 = _BV(TOIE0);
 	set_sleep_mode(SLEEP_MODE_IDLE);
 	sei();
@@ -302,7 +340,7 @@ int main(void)
 		if (byte >= 'A' && byte <= 'Z')
 			run_command(byte);
 		else
-			tx_put(byte);	/* data that arrived behind a command */
+			tx_put(byte); /* data that arrived behind a command */
 		end_command_if_idle();
 	}
 }

@@ -28,7 +28,7 @@ ISR(TIMER1_OVF_vect)
 static void uart_init(void)
 {
     UBRR0H = 0;
-    UBRR0L = 8;                  /* 115200 baud at 16 MHz (approx.) */
+    UBRR0L = 8; /* 115200 baud at 16 MHz (approx.) */
     UCSR0B = _BV(TXEN0);
     UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
 }
@@ -68,15 +68,15 @@ static void timer_start(void)
     overflows = 0;
     TIMSK1 = _BV(TOIE1);
     sei();
-    TCCR1B = _BV(CS10);          /* prescaler 1: start counting */
+    TCCR1B = _BV(CS10); /* prescaler 1: start counting */
 }
 
 static uint32_t timer_stop(void)
 {
-    const uint16_t t = TCNT1;    /* read first: simavr reports 0 once the clock is stopped */
+    const uint16_t t = TCNT1; /* read first: simavr reports 0 once the clock is stopped */
     TCCR1B = 0;
     cli();
-    if (TIFR1 & _BV(TOV1)) {     /* overflow pending but not yet serviced */
+    if (TIFR1 & _BV(TOV1)) { /* overflow pending but not yet serviced */
         overflows++;
         TIFR1 = _BV(TOV1);
     }
@@ -130,8 +130,7 @@ static void bench_enkf(const char *name, uint8_t n)
         timer_start();
         enkf_step(&enkf, &params.kf, z, r, 0.01f);
         c = timer_stop();
-        if (c > worst)
-            worst = c;
+        if (c > worst) worst = c;
         last = c;
     }
     report2(name, worst, last);
@@ -154,8 +153,7 @@ int main(void)
         timer_start();
         kalman_seed_step(&kf, &params.kf, z, r, 0.01f);
         c = timer_stop();
-        if (c > worst)
-            worst = c;
+        if (c > worst) worst = c;
     }
     report2("kalman_seed_step", worst, c);
 
@@ -166,8 +164,7 @@ int main(void)
         timer_start();
         kalman_textbook_step(&kf, &params.kf, z, r, 0.01f);
         c = timer_stop();
-        if (c > worst)
-            worst = c;
+        if (c > worst) worst = c;
     }
     report2("kalman_textbook_step", worst, c);
 
@@ -178,8 +175,7 @@ int main(void)
         timer_start();
         pid_step(&pid, &params.pid, 0.0f, m);
         c = timer_stop();
-        if (c > worst)
-            worst = c;
+        if (c > worst) worst = c;
     }
     report2("pid_step", worst, c);
 
@@ -189,8 +185,8 @@ int main(void)
 
     for (k = 0; k < 4; k++) {
         static const uint8_t filters[4] = {0, 1, 2, 3};
-        static const char *const names[4] = {
-            "balance_step_F0", "balance_step_F1", "balance_step_F2_N16", "balance_step_F3"};
+        static const char *const names[4] = {"balance_step_F0", "balance_step_F1", "balance_step_F2_N16",
+                                             "balance_step_F3"};
         uint16_t j;
         params.filter = (float)filters[k];
         balance_init(&bal, &params);
@@ -200,8 +196,7 @@ int main(void)
             timer_start();
             balance_step(&bal, &params, &raw, 0.01f, &out);
             c = timer_stop();
-            if (c > worst)
-                worst = c;
+            if (c > worst) worst = c;
         }
         report2(names[k], worst, c);
         uart_puts("  estimate_bits ");

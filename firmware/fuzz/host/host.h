@@ -12,10 +12,10 @@
 extern "C" {
 #endif
 
-#define HOST_EEPROM_BYTES 1024  /* ATmega328P EEPROM */
-#define HOST_TAIL_US 300000UL   /* quiet line after the input: longer than HIL_TIMEOUT's default */
-#define HOST_TICK_US 1024UL     /* Timer0 overflow (millis tick) period at 16 MHz */
-#define HOST_RX_PER_SEND 4      /* bytes that may arrive while the main loop builds one frame */
+#define HOST_EEPROM_BYTES 1024     /* ATmega328P EEPROM */
+#define HOST_TAIL_US      300000UL /* quiet line after the input: longer than HIL_TIMEOUT's default */
+#define HOST_TICK_US      1024UL   /* Timer0 overflow (millis tick) period at 16 MHz */
+#define HOST_RX_PER_SEND  4        /* bytes that may arrive while the main loop builds one frame */
 
 extern uint8_t host_eeprom[HOST_EEPROM_BYTES];
 /* The CPU's global interrupt enable (SREG's I bit): off at reset, until the Arduino init
