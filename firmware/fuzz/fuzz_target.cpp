@@ -8,19 +8,19 @@
  * pid_step (only finite values go in and come out). */
 #include <math.h>
 #include <setjmp.h>
-#include <avr/interrupt.h>
-
 #include "app.h"
 #include "checks.h"
-#include "hal_host.h"
+#include "hal.h"
 #include "host.h"
 
 extern "C" {
 #include "balance.h"
 #include "pid.h"
 
-uint8_t __real_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out);
-uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out);
+uint8_t __real_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out);
+uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out);
 pid_status_t __real_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad);
 pid_status_t __wrap_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad);
 }
@@ -40,7 +40,7 @@ static void run_firmware(void)
         check_reboot(host_wire_reboot());
     }
     host_ram_reset();
-    sei(); /* the Arduino core's init() ends with sei() */
+    hal_irq_on(); /* the Arduino core's init() ends with sei() */
     app_setup();
     while (!host_wire_finished()) {
         app_loop();
@@ -66,9 +66,10 @@ static void step_output_check(const balance_out_t *out)
     }
 }
 
-uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s, balance_out_t *out)
+uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, float dt_s,
+                            balance_out_t *out)
 {
-    if (hal_backend() != HAL_BACKEND_HIL) {
+    if (!host_hil_selected()) {
         host_fail("control step outside HIL mode (this bench's normal mode has no IMU)");
     }
     check_step(raw, host_wire_pos());
@@ -77,11 +78,12 @@ uint8_t __wrap_balance_step(balance_t *b, const params_t *p, const imu_raw_t *ra
     return flags;
 }
 
-static bool pid_inputs_finite(const pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad)
+static bool pid_inputs_finite(const pid_state_t *s, const pid_params_t *p, float target_rad,
+                              float measurement_rad)
 {
     return isfinite(target_rad) && isfinite(measurement_rad) && isfinite(s->integrated_error) &&
-           isfinite(s->last_error) && isfinite(p->kp) && isfinite(p->ki) && isfinite(p->kd) && isfinite(p->k) &&
-           isfinite(p->guard);
+           isfinite(s->last_error) && isfinite(p->kp) && isfinite(p->ki) && isfinite(p->kd) &&
+           isfinite(p->k) && isfinite(p->guard);
 }
 
 pid_status_t __wrap_pid_step(pid_state_t *s, const pid_params_t *p, float target_rad, float measurement_rad)

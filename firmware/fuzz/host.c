@@ -6,7 +6,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <avr/io.h>
 
 #include "host.h"
 
@@ -19,9 +18,9 @@ uint8_t host_eeprom[HOST_EEPROM_BYTES];
 static const uint8_t *wire_data;
 static size_t wire_size;
 static size_t wire_pos;
-static uint64_t wire_ns;       /* now */
-static uint64_t last_byte_ns;  /* arrival of the last byte delivered */
-static uint64_t boot_ns;       /* the chip's last reset */
+static uint64_t wire_ns;      /* now */
+static uint64_t last_byte_ns; /* arrival of the last byte delivered */
+static uint64_t boot_ns;      /* the chip's last reset */
 
 void host_wire_begin(const uint8_t *data, size_t size)
 {
@@ -66,9 +65,9 @@ static void deliver_byte(void)
     uint64_t due_ns = last_byte_ns + BYTE_NS;
     wire_ns = due_ns > wire_ns ? due_ns : wire_ns;
     last_byte_ns = wire_ns;
-    host_sreg = (uint8_t)(host_sreg & ~_BV(SREG_I));
+    host_irq_enabled = false;
     host_usart_rx(wire_data[wire_pos++]);
-    host_sreg = (uint8_t)(host_sreg | _BV(SREG_I));
+    host_irq_enabled = true;
 }
 
 /* The next Timer0 overflow after now, on the chip's clock. */
@@ -94,7 +93,7 @@ void host_interrupt(bool tick_enabled)
 
 void host_rx_during_main(void)
 {
-    for (int n = 0; n < HOST_RX_PER_SEND && wire_pos < wire_size && (host_sreg & _BV(SREG_I)); n++) {
+    for (int n = 0; n < HOST_RX_PER_SEND && wire_pos < wire_size && host_irq_enabled; n++) {
         deliver_byte();
     }
 }
@@ -102,7 +101,7 @@ void host_rx_during_main(void)
 void host_wait_byte_time(void)
 {
     wire_ns += BYTE_NS;
-    if (wire_pos < wire_size && (host_sreg & _BV(SREG_I)) && last_byte_ns + BYTE_NS <= wire_ns) {
+    if (wire_pos < wire_size && host_irq_enabled && last_byte_ns + BYTE_NS <= wire_ns) {
         deliver_byte();
     }
 }
@@ -114,7 +113,7 @@ extern char __start_fw_ram_data[] __attribute__((weak)), __stop_fw_ram_data[] __
 /* Byte copy that AddressSanitizer leaves alone: the sections hold its redzones, which stay
  * poisoned for the firmware's own accesses. */
 __attribute__((no_sanitize("address"))) static void ram_copy(volatile char *dst, const volatile char *src,
-                                                              size_t n)
+                                                             size_t n)
 {
     for (size_t i = 0; i < n; i++) {
         dst[i] = src != NULL ? src[i] : 0;

@@ -1,7 +1,7 @@
 /* telemetry_: MAVLink senders. Each fills mavgen's packed payload struct (its memory is
  * the little-endian wire payload) and hands it to link_send(), the lean finalizer. */
 #include <string.h>
-#include <avr/pgmspace.h>
+#include "flash.h"
 
 #include "mavlink_config.h"
 #include "link.h"
@@ -9,10 +9,10 @@
 #include "telemetry.h"
 
 /* Send the payload struct pkt as message NAME (its id, full length and CRC_EXTRA). */
-#define SEND(NAME, pkt)                                                                             \
-    do {                                                                                            \
-        static_assert(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES < UART_TX_BUFFER_BYTES, \
-                      #NAME " does not fit in the TX buffer");                                      \
+#define SEND(NAME, pkt)                                                                                     \
+    do {                                                                                                    \
+        static_assert(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES < UART_TX_BUFFER_BYTES,   \
+                      #NAME " does not fit in the TX buffer");                                              \
         link_send(MAVLINK_MSG_ID_##NAME, &(pkt), MAVLINK_MSG_ID_##NAME##_LEN, MAVLINK_MSG_ID_##NAME##_CRC); \
     } while (0)
 
@@ -58,7 +58,7 @@ void telemetry_statustext(uint8_t severity, const char *text)
 void telemetry_statustext_P(uint8_t severity, const char *text_in_flash)
 {
     mavlink_statustext_t m;
-    strncpy_P(m.text, text_in_flash, sizeof(m.text));
+    flash_strncpy(m.text, text_in_flash, sizeof(m.text));
     statustext_send(&m, severity);
 }
 
