@@ -2,7 +2,7 @@
  *
  * Single-threaded: the emulation loop polls the pty and a signalfd every
  * SERVICE_INTERVAL_CYCLES while the AVR runs, and blocks in ppoll() while it
- * sleeps waiting for the host (see pace_idle). See README.md for the design.
+ * sleeps waiting for the host (see pace_idle). See docs/harness.md for the design.
  */
 #define _GNU_SOURCE
 #include <ctype.h>

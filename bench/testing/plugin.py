@@ -2,8 +2,8 @@
 
 Options (one group): --bench-target (sim, or a serial device / pyserial URL: the same
 suite then runs on a real Nano flashed with the same build), --bench-baud,
---bench-firmware. Fixtures, layered: `bench_target` -> `firmware` (session: the ELF,
-built once) -> `link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
+--bench-firmware. Fixtures, layered: `bench_target` -> `firmware` (the ELF, built once per
+test run) -> `link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
 `pymavlink_dialect` (the dialect installed for pymavlink's own tools); `plant_factory`
 (a Plant per robot name) and `hil` (runs a scenario in lockstep and
 returns the Ride: summary, per-step log, recording); `sim_firmware` (the ELF, and the
@@ -84,7 +84,7 @@ def bench_target(pytestconfig: pytest.Config) -> BenchTarget:
 
 @pytest.fixture(scope="session")
 def firmware(bench_target: BenchTarget) -> Path | None:
-    """The firmware ELF the sim target runs (built once per session); None on a real board."""
+    """The firmware ELF the sim target runs (built once per test run); None on a real board."""
     if not bench_target.is_sim:
         return None
     if bench_target.firmware is not None:

@@ -36,12 +36,12 @@ static uint64_t last_step_time_usec;
 typedef struct {
     imu_raw_t raw;    /* the step's sample */
     size_t wire_pos;  /* bytes received when it ran */
-    uint32_t session; /* HIL entries before it */
+    uint32_t hil_run; /* HIL entries before it */
 } pending_step_t;
 static pending_step_t pending[PENDING_MAX]; /* steps run, not yet answered, oldest first */
 static size_t pending_count;
-static uint32_t hil_session;       /* HIL entries since the input began */
-static uint32_t last_step_session; /* hil_session of the last step answered */
+static uint32_t hil_runs;      /* HIL entries since the input began */
+static uint32_t last_step_run; /* hil_runs count of the last step answered */
 
 static uint8_t tx_frame[FRAME_BYTES(255)];
 static size_t tx_fill;
@@ -146,8 +146,8 @@ void check_begin(const uint8_t *data, size_t size)
     next_sample = 0;
     tx_fill = 0;
     pending_count = 0;
-    hil_session = 0;
-    last_step_session = 0;
+    hil_runs = 0;
+    last_step_run = 0;
     check_reboot(0);
 }
 
@@ -211,15 +211,15 @@ void check_step(const imu_raw_t *raw, size_t wire_pos)
                   "in HIL mode carries (%zu valid samples in the input)",
                   raw->ax, raw->ay, raw->az, raw->gx, raw->gy, raw->gz, sample_count);
     }
-    pending[pending_count++] = (pending_step_t){*raw, wire_pos, hil_session};
+    pending[pending_count++] = (pending_step_t){*raw, wire_pos, hil_runs};
 }
 
 /* The BALANCE_ACTUATOR of the oldest step not yet answered names its sample by time_usec:
  * now the sample frame it used is known. */
 static void step_answered(const mavlink_balance_actuator_t *a)
 {
-    bool same_session = steps_answered > 0 && pending[0].session == last_step_session;
-    if (same_session && a->time_usec == last_step_time_usec) {
+    bool same_run = steps_answered > 0 && pending[0].hil_run == last_step_run;
+    if (same_run && a->time_usec == last_step_time_usec) {
         host_fail("a second control step on the sample stamped %llu us (a repeat is answered, not stepped)",
                   (unsigned long long)a->time_usec);
     }
@@ -231,7 +231,7 @@ static void step_answered(const mavlink_balance_actuator_t *a)
     }
     next_sample = i + 1;
     last_step_time_usec = a->time_usec;
-    last_step_session = pending[0].session;
+    last_step_run = pending[0].hil_run;
     steps_answered++;
     pending_count--;
     memmove(&pending[0], &pending[1], pending_count * sizeof(pending[0]));
@@ -303,7 +303,7 @@ void host_tx_byte(uint8_t byte)
 
 void check_hil_entered(void)
 {
-    hil_session++;
+    hil_runs++;
 }
 
 void check_end(void)

@@ -23,7 +23,7 @@ void check_reboot(size_t wire_pos);
  * BALANCE_HIL_IMU frame received by then, after a valid HIL-enabling command, and after
  * the sample of the previous step. */
 void check_step(const imu_raw_t *raw, size_t wire_pos);
-/* The firmware entered HIL mode (hal_select): a new session, whose first sample may repeat
+/* The firmware entered HIL mode (hal_select): a new HIL run, whose first sample may repeat
  * the last stamp of the previous one. */
 void check_hil_entered(void);
 /* The end of the input: the firmware's output must end on a frame boundary. */

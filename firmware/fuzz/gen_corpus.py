@@ -1,7 +1,7 @@
 """Write the fuzz target's seed corpus: byte streams for the firmware's UART.
 
 Valid frames of each message the firmware receives (packed by pymavlink with the balancebot
-dialect, as the bench sends them), short sessions (HIL mode and samples, parameters,
+dialect, as the bench sends them), short HIL runs (HIL mode and samples, parameters,
 storage and reboot), and damaged streams (wrong CRC, cut frames, MAVLink v1, oversized or
 unknown frames, signed frames, garbage). Deterministic: the same files on every run.
 
@@ -154,18 +154,19 @@ def single_frames(b: Bench) -> dict[str, bytes]:
     }
 
 
-def hil_sessions(b: Bench) -> dict[str, bytes]:
+def hil_runs(b: Bench) -> dict[str, bytes]:
     """HIL mode with samples: the paths of a control step."""
     lean = ((-60, 0, 250), (0, 30, 0))
     return {
-        "hil_session": b.hil() + b.samples(20, 0, *lean),
+        "hil_run": b.hil() + b.samples(20, 0, *lean),
         "hil_repeated_time": b.hil() + b.sample(0) + b.sample(0) + b.sample(PERIOD_US),
         "hil_out_of_order": b.hil() + b.sample(50_000) + b.sample(40_000) + b.sample(60_000),
         "hil_big_dt": b.hil() + b.sample(0) + b.sample(2_000_000) + b.sample(2**33) + b.sample(2**33 + PERIOD_US),
         "hil_time_wraps": b.hil() + b.sample(2**64 - PERIOD_US) + b.sample(0),
         "hil_extreme_counts": b.hil() + b.sample(0, (32767, -32768, 32767), (-32768, 32767, -32768))
         + b.sample(PERIOD_US, (-32768, -32768, -32768), (32767, 32767, 32767)),
-        "hil_zero_sample_trimmed": b.hil() + b.sample(0, (0, 0, 0), (0, 0, 0)) + b.sample(PERIOD_US, (0, 0, 0), (0, 0, 0)),
+        "hil_zero_sample_trimmed": b.hil() + b.sample(0, (0, 0, 0), (0, 0, 0))
+        + b.sample(PERIOD_US, (0, 0, 0), (0, 0, 0)),
         "hil_filter_none": b.param_set(b"FILTER", 0) + b.hil() + b.samples(5, 0, *lean),
         "hil_filter_enkf": b.param_set(b"FILTER", 2) + b.param_set(b"ENKF_N", 32) + b.hil() + b.samples(5, 0, *lean),
         "hil_filter_textbook": b.param_set(b"FILTER", 3) + b.hil() + b.samples(5, 0, *lean),
@@ -175,7 +176,8 @@ def hil_sessions(b: Bench) -> dict[str, bytes]:
                                   (("PID_P", 1e5), ("PID_I", 1e5), ("PID_D", 1e5), ("PID_K", 100), ("PID_GUARD", 1000)))
         + b.hil() + b.samples(10, 0, (-200, 0, 100), (0, 2000, 0)),
         "hil_tilt_failsafe": b.hil() + b.samples(30, 0, (-256, 0, 10), (0, -500, 0)) + b.samples(30, 300_000),
-        "hil_timeout": b.param_set(b"HIL_TIMEOUT", 20) + b.hil() + b.samples(2) + garbage(1, 300) + b.samples(2, 20_000),
+        "hil_timeout": b.param_set(b"HIL_TIMEOUT", 20) + b.hil() + b.samples(2) + garbage(1, 300)
+        + b.samples(2, 20_000),
         "hil_flood": b.hil() + b.samples(10) + b.param_list() + b.samples(30, 100_000),
         "hil_leave_and_sample": b.hil() + b.samples(2) + b.hil(False) + b.samples(2, 20_000),
         "hil_storage_reboot": b.param_set(b"PID_P", 500) + b.command(b.d.MAV_CMD_PREFLIGHT_STORAGE, 1)
@@ -230,7 +232,7 @@ def damaged(b: Bench) -> dict[str, bytes]:
 def corpus(b: Bench) -> dict[str, bytes]:
     """Every seed, by file name (without .bin)."""
     seeds: dict[str, bytes] = {}
-    for part in (single_frames, hil_sessions, param_sweeps, damaged):
+    for part in (single_frames, hil_runs, param_sweeps, damaged):
         seeds.update(part(b))
     return seeds
 

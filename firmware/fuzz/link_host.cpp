@@ -1,5 +1,5 @@
 /* link_: the host stand-in of USART_RX_vect's fast path, written in assembly in
- * firmware/src/link_rx_avr.cpp, here in C (see ../README.md); every other state goes to
+ * firmware/src/link_rx_avr.cpp, here in C (see docs/fuzzing.md); every other state goes to
  * link_rx.cpp's C framer, the shipped one. */
 #include "host.h"
 #include "link_rx.h"

@@ -136,7 +136,7 @@ void normal_start(uint32_t now_ms)
 void normal_enter(void)
 {
     normal.next_step_us = hal_time_us();
-    /* the first step's dt is not the whole HIL session; micros() may have wrapped unseen
+    /* the first step's dt is not the whole HIL run; micros() may have wrapped unseen
      * during HIL, so the stamps go on from millis() (49 days) */
     clock64_start(&normal.clock, (uint64_t)hal_time_ms() * 1000u, normal.next_step_us);
     normal.imu_verify_due = true; /* the IMU may have lost power while the link drove the steps */

@@ -1,6 +1,6 @@
 """Fixtures for the host-compiled firmware core: build it once, load it with ctypes.
 
-The session fixture runs ``make -C firmware/core host``; a build failure is a
+A session-scoped fixture runs ``make -C firmware/core host``; a build failure is a
 test error, never a skip.
 """
 from __future__ import annotations

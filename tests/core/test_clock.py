@@ -30,6 +30,6 @@ def test_several_wraps_are_counted(core):
 
 
 def test_the_start_sets_the_epoch(core):
-    """Started at 1 h for a counter reading of 5 s (after a HIL session, say)."""
+    """Started at 1 h for a counter reading of 5 s (after a HIL run, say)."""
     stamps = readings(core, 3_600_000_000, [5_000_000, 5_010_000, 5_020_000])
     assert stamps == [3_600_010_000, 3_600_020_000], f"stamps {stamps} from an epoch of 1 h"

@@ -118,7 +118,7 @@ def read_announce_line(proc: subprocess.Popen, timeout_s: float) -> str:
 
 @pytest.fixture(scope="session")
 def simavr_build() -> Path:
-    """Builds the harness and the test firmware once per session (under bench.sim.harness's build lock)."""
+    """Builds the harness and the test firmware once per test run (under bench.sim.harness's build lock)."""
     lock_path = REPO / "build" / ".make.lock"
     lock_path.parent.mkdir(parents=True, exist_ok=True)
     with open(lock_path, "w") as lock:

@@ -1,6 +1,6 @@
 /* host_: what the host stand-ins of the fuzz build share with the fuzz target: the wire
  * (the input bytes arriving on the UART back to back at the baud rate), the clock, the EEPROM,
- * the interrupts, and the reboot. None of this is firmware code; see ../README.md. */
+ * the interrupts, and the reboot. None of this is firmware code; see docs/fuzzing.md. */
 #ifndef FUZZ_HOST_H
 #define FUZZ_HOST_H
 
