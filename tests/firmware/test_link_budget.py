@@ -1,4 +1,4 @@
-"""The link's load in lockstep: a control step's frames must leave the UART room (issue 7).
+"""The link's load in lockstep: a control step's frames must leave the UART room.
 
 Counted by the bench on its side of the link, so the same test runs on a real Nano
 (10 bits per 8N1 byte) and in simavr (whose UART takes 11 bits per byte).
