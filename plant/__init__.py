@@ -14,12 +14,12 @@ Nothing heavy happens at import: exudyn is imported when a Plant is built.
 from plant.disturbance import Push, SensorFault
 from plant.imu import ImuSample
 from plant.model import PlantSolverError
-from plant.plant import DEFAULT_INTERNAL_STEP_S, Plant
+from plant.plant import DEFAULT_INTERNAL_STEP_S, Plant, default_internal_step_s
 from plant.robot import Robot, RobotFileError, list_robots, load_robot, robot_from_dict
 from plant.state import BodyState, InitialState, StepResult, TruthState
 
 __all__ = [
     "BodyState", "DEFAULT_INTERNAL_STEP_S", "ImuSample", "InitialState", "Plant", "PlantSolverError", "Push", "Robot",
-    "RobotFileError", "SensorFault", "StepResult", "TruthState", "list_robots", "load_robot",
-    "robot_from_dict",
+    "RobotFileError", "SensorFault", "StepResult", "TruthState", "default_internal_step_s", "list_robots",
+    "load_robot", "robot_from_dict",
 ]

@@ -32,6 +32,8 @@ NEWTON_RELATIVE_TOLERANCE = 1e-6
 _PENALTY_SLIP_ZONE_M_S = 0.01  # regularised dry friction below this slip speed
 
 # joint frame whose z axis is the body y axis (the axle): columns are joint x, y, z
+ROTOR_ANGLE_WRAP_RAD = 16 * math.pi  # a gear's rotor angle is kept within 8 turns (see _wrap_rotor_angles)
+ROTOR_MASS_SHARE = 0.01  # of the chassis mass, per rotor body: a regular mass matrix; it never moves
 _AXLE_FRAME = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 
@@ -140,6 +142,7 @@ class Multibody:
         self.mbs = self.system_container.AddSystem()
         self._build(initial)
         self.mbs.Assemble()
+        self._data_index = self._data_coordinate_index()
         self._axle_local = self.chassis_local_m((0.0, 0.0, 0.0))
         self._imu_local = self.chassis_local_m(self.robot.imu_mount_m)
         self._start_solver()
@@ -155,9 +158,11 @@ class Multibody:
         pose = _InitialPose(self.robot, initial, self.contact, self.slope_rad)
         self._pose = pose
         self.chassis = self._add_body(pose.chassis_position, pose.rotation, pose.chassis_velocity, pose.chassis_omega,
-                                      self.robot.chassis_mass_kg, self._chassis_inertia())
+                                      self._chassis_body_mass_kg(), self._chassis_inertia())
         self.wheels = [self._add_wheel(pose, side) for side in (+1, -1)]
         self.motors = [self._add_motor(side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
+        self._gears: list[tuple[int, int]] = []  # (gear constraint, data node of its rotor angle)
+        self.rotors = [self._add_rotor(pose, side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
         self._motor_torque_nm = [0.0, 0.0]
         self._motor_damping = [self.motor_damping_nm_s_per_rad] * 2
         self._push_load = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # force (N) and torque (N m) at the COM, world
@@ -172,26 +177,55 @@ class Multibody:
 
     def _wheel_inertia(self) -> tuple[float, float, float]:
         transverse = self.robot.wheel_inertia_transverse_kg_m2
-        return (transverse, self.robot.wheel_axial_inertia_total_kg_m2, transverse)
+        return (transverse, self.robot.wheel_inertia_axial_kg_m2, transverse)
 
-    def _add_body(self, position, rotation, velocity, omega_world, mass_kg, inertia) -> int:
+    def _rotor_mass_kg(self) -> float:
+        """Each rotor body's mass: a share of the chassis mass, for a regular mass matrix (see _add_rotor)."""
+        return ROTOR_MASS_SHARE * self.robot.chassis_mass_kg
+
+    def _chassis_body_mass_kg(self) -> float:
+        """The chassis body: all of the chassis mass (the rotor bodies carry only their spin)."""
+        return self.robot.chassis_mass_kg
+
+    def _rotor_inertia(self) -> tuple[float, float, float]:
+        """Rotor inertia in the chassis axes: its spin axis parallel to the axle (y), a disc's transverse."""
+        spin = self.robot.motor_rotor_inertia_kg_m2
+        return (spin / 2, spin, spin / 2)
+
+    def _add_body(self, position, rotation, velocity, omega_world, mass_kg, inertia, lie_group=False,
+                  gravity=True) -> int:
+        ii = self.exu.itemInterface
+        if lie_group:
+            node = self._lie_group_node(position, rotation, velocity, omega_world)
+        else:
+            node = self._euler_parameter_node(position, rotation, velocity, omega_world)
+        body = self.mbs.AddObject(
+            ii.ObjectRigidBody(mass=mass_kg, inertia=list(inertia) + [0.0, 0.0, 0.0], nodeNumber=node)
+        )
+        if gravity:
+            mass_marker = self.mbs.AddMarker(ii.MarkerBodyMass(bodyNumber=body))
+            self.mbs.AddLoad(
+                ii.LoadMassProportional(markerNumber=mass_marker, loadVector=list(gravity_vector_m_s2(self.slope_rad)))
+            )
+        return body
+
+    def _euler_parameter_node(self, position, rotation, velocity, omega_world) -> int:
         ii = self.exu.itemInterface
         from exudyn.rigidBodyUtilities import AngularVelocity2EulerParameters_t, RotationMatrix2EulerParameters  # noqa: PLC0415
         ep = RotationMatrix2EulerParameters(rotation)
         ep_t = AngularVelocity2EulerParameters_t(omega_world, ep)
-        node = self.mbs.AddNode(
-            ii.NodeRigidBodyEP(
-                referenceCoordinates=list(position) + list(ep), initialVelocities=list(velocity) + list(ep_t)
-            )
-        )
-        body = self.mbs.AddObject(
-            ii.ObjectRigidBody(mass=mass_kg, inertia=list(inertia) + [0.0, 0.0, 0.0], nodeNumber=node)
-        )
-        mass_marker = self.mbs.AddMarker(ii.MarkerBodyMass(bodyNumber=body))
-        self.mbs.AddLoad(
-            ii.LoadMassProportional(markerNumber=mass_marker, loadVector=list(gravity_vector_m_s2(self.slope_rad)))
-        )
-        return body
+        return self.mbs.AddNode(ii.NodeRigidBodyEP(referenceCoordinates=list(position) + list(ep),
+                                                   initialVelocities=list(velocity) + list(ep_t)))
+
+    def _lie_group_node(self, position, rotation, velocity, omega_world) -> int:
+        """A rotation-vector node updated on the Lie group: exact for a body that spins fast about an axis."""
+        ii = self.exu.itemInterface
+        from exudyn.rigidBodyUtilities import RotationMatrix2RotationVector  # noqa: PLC0415
+        rotation = np.asarray(rotation)
+        omega_local = rotation.T @ np.asarray(omega_world)
+        return self.mbs.AddNode(ii.NodeRigidBodyRotVecLG(
+            referenceCoordinates=list(position) + list(RotationMatrix2RotationVector(rotation)),
+            initialVelocities=list(velocity) + list(omega_local)))
 
     def _add_wheel(self, pose: _InitialPose, side: int) -> int:
         return self._add_body(pose.wheel_position(side), pose.rotation, pose.wheel_velocity(side),
@@ -215,6 +249,49 @@ class Multibody:
         return self.mbs.AddObject(ii.ObjectConnectorTorsionalSpringDamper(
             markerNumbers=[on_chassis, on_wheel], nodeNumber=turns, stiffness=0.0,
             damping=self.motor_damping_nm_s_per_rad, torque=0.0))
+
+    def _add_rotor(self, pose: _InitialPose, side: int, wheel: int) -> int:
+        """A motor's rotor: a body whose rotation is joined to the chassis's except about an axis
+        parallel to the axle, geared to the wheel's angle relative to the chassis (rotor angle =
+        N x wheel angle, both relative to the chassis). Only its spin matters to the dynamics: the
+        rotor's mass is the chassis's in the robot file, so the rotor body's position is left
+        free, without gravity, at rest at the chassis COM (its translation is decoupled and
+        stays there; this saves the three constraints of a revolute joint per rotor)."""
+        ii = self.exu.itemInterface
+        spin_rel = self.robot.gear_ratio * (pose.wheel_omega(side) - pose.chassis_omega)
+        rotor = self._add_body(pose.chassis_position, pose.rotation, [0.0, 0.0, 0.0],
+                               pose.chassis_omega + spin_rel, self._rotor_mass_kg(), self._rotor_inertia(),
+                               lie_group=True, gravity=False)
+        frame = self.exu.HT(rotation=_AXLE_FRAME, translation=[0.0, 0.0, 0.0])
+        on_chassis = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=self.chassis, localHT=frame))
+        on_rotor = self.mbs.AddMarker(ii.MarkerBodyRigid(bodyNumber=rotor, localHT=frame))
+        self.mbs.AddObject(ii.ObjectJointGeneric(markerNumbers=[on_chassis, on_rotor],
+                                                 constrainedAxes=[0, 0, 0, 1, 1, 0]))
+        rotor_angle, rotor_turns = self._relative_angle_marker(rotor)
+        wheel_angle, _ = self._relative_angle_marker(wheel)
+        gear = self.mbs.AddObject(ii.ObjectConnectorCoordinate(markerNumbers=[rotor_angle, wheel_angle],
+                                                               factor1=self.robot.gear_ratio))
+        self._gears.append((gear, rotor_turns))
+        return rotor
+
+    def _data_coordinate_index(self) -> dict[int, int]:
+        """Index of each data node's first coordinate in the system's data coordinates (node order)."""
+        index, at = {}, 0
+        for node in range(self.mbs.systemData.NumberOfNodes()):
+            item = self.mbs.GetNode(node)
+            if item["nodeType"] == "GenericData":
+                index[int(node)] = at
+                at += item["numberOfDataCoordinates"]
+        return index
+
+    def _relative_angle_marker(self, body: int) -> tuple[int, int]:
+        """The angle of body relative to the chassis about the axle, continued past +-pi, and the
+        data node that holds it from step to step."""
+        ii = self.exu.itemInterface
+        turns = self.mbs.AddNode(ii.NodeGenericData(initialCoordinates=[0.0], numberOfDataCoordinates=1))
+        marker = self.mbs.AddMarker(ii.MarkerBodiesRelativeRotationCoordinate(
+            bodyNumbers=[self.chassis, body], nodeNumber=turns, axis0=[0.0, 1.0, 0.0]))
+        return marker, turns
 
     def _add_contacts(self) -> None:
         if self.contact == "stand":
@@ -259,6 +336,8 @@ class Multibody:
         settings.timeIntegration.endTime = self.internal_step_s
         settings.timeIntegration.numberOfSteps = 1
         settings.timeIntegration.generalizedAlpha.spectralRadius = SPECTRAL_RADIUS
+        # the rotors' rotation-vector nodes: updated on the Lie group, their rate the angular velocity
+        settings.timeIntegration.generalizedAlpha.lieGroupSimplifiedKinematicRelations = True
         settings.timeIntegration.newton.relativeTolerance = NEWTON_RELATIVE_TOLERANCE
         settings.timeIntegration.computeLoadsJacobian = 0  # loads here are constant or set per step
         # Eigen's dense LU: the one factorisation per call costs ~14 us instead of EXUdense's ~47 us (an explicit
@@ -289,6 +368,7 @@ class Multibody:
         inputs = self._inputs()
         if self.reseat_at_input_jumps and inputs != self._seated:
             self._reseat(inputs)
+        self._wrap_rotor_angles()
         dt_ns = max(1, round(dt_s * 1e9))
         steps = max(1, math.ceil(dt_ns / round(self.internal_step_s * 1e9) - 1e-9))
         iteration = self.solver.it
@@ -344,6 +424,25 @@ class Multibody:
         alpha.computeInitialAccelerations = False
         self._seated = inputs
         self.reseats += 1
+
+    # ---- rotor angles ---------------------------------------------------
+    # A gear constrains the rotor's angle relative to the chassis to N times the wheel's, both
+    # continued from step to step in data nodes. The rotor's grows by its spin (250 rad/s on the
+    # seed robot); it is kept within ROTOR_ANGLE_WRAP_RAD by moving the angle and the gear's
+    # offset by the same whole turns, which leaves the constraint and the state as they are.
+    def _wrap_rotor_angles(self) -> None:
+        system = self.mbs.systemData
+        data = None
+        for gear, turns in self._gears:
+            if data is None:
+                data = system.GetDataCoordinates(self.exu.ConfigurationType.Current)
+            index = self._data_index[int(turns)]
+            if abs(data[index]) > ROTOR_ANGLE_WRAP_RAD:
+                shift = 2 * math.pi * round(data[index] / (2 * math.pi))
+                data[index] -= shift
+                self.mbs.SetObjectParameter(gear, "offset", self.mbs.GetObjectParameter(gear, "offset") + shift)
+                for configuration in (self.exu.ConfigurationType.Current, self.exu.ConfigurationType.StartOfStep):
+                    system.SetDataCoordinates(data, configuration)
 
     def _rest_acceleration(self) -> np.ndarray:
         """exudyn's consistent accelerations for the initial configuration and the inputs now written."""
@@ -408,11 +507,13 @@ class Multibody:
         )
 
     def body_states(self) -> list[BodyState]:
-        """Mass properties and motion of chassis, left wheel, right wheel."""
-        names = ("chassis", "wheel_left", "wheel_right")
-        inertias = (self._chassis_inertia(), self._wheel_inertia(), self._wheel_inertia())
-        masses = (self.robot.chassis_mass_kg, self.robot.wheel_mass_kg, self.robot.wheel_mass_kg)
-        bodies = (self.chassis, *self.wheels)
+        """Mass properties and motion of the chassis, the wheels and the motor rotors."""
+        names = ("chassis", "wheel_left", "wheel_right", "rotor_left", "rotor_right")
+        inertias = (self._chassis_inertia(), self._wheel_inertia(), self._wheel_inertia(), self._rotor_inertia(),
+                    self._rotor_inertia())
+        masses = (self._chassis_body_mass_kg(), self.robot.wheel_mass_kg, self.robot.wheel_mass_kg,
+                  self._rotor_mass_kg(), self._rotor_mass_kg())
+        bodies = (self.chassis, *self.wheels, *self.rotors)
         return [self._body_state(*item) for item in zip(names, masses, inertias, bodies)]
 
     def _body_state(self, name: str, mass_kg: float, inertia, body: int) -> BodyState:

@@ -16,13 +16,13 @@ import time
 
 import numpy as np
 
-from plant.plant import DEFAULT_INTERNAL_STEP_S, Plant
+from plant.plant import Plant, default_internal_step_s
 from plant.robot import load_robot
 from plant.state import InitialState, TruthState
 
 CONTROL_PERIOD_S = 0.01
 RIDE_S = 20.0
-GAINS = (1206.0, 168.0, 533.0)  # PWM per rad, per rad/s, per m/s (seed robot)
+GAINS = (1312.0, 213.0, 533.0)  # PWM per rad, per rad/s, per m/s (seed robot)
 
 
 def speed_reference_m_s(time_s: float) -> float:
@@ -65,10 +65,9 @@ def no_load_speed_m_s(plant: Plant) -> float:
     return plant.robot.no_load_speed_rad_s * plant.robot.wheel_radius_m
 
 
-def ride(
-    robot_name: str = "seed", internal_step_s: float = DEFAULT_INTERNAL_STEP_S["rolling"]
-) -> tuple[float, float, TruthState, float]:
-    """Run the ride once; return (seconds in Plant.step, seconds in the solver, final truth, max |pitch| rad)."""
+def ride(robot_name: str = "seed", internal_step_s: float | None = None) -> tuple[float, float, TruthState, float]:
+    """Run the ride once; return (seconds in Plant.step, seconds in the solver, final truth, max |pitch| rad).
+    internal_step_s None: the robot's default (plant.default_internal_step_s)."""
     plant = Plant(
         load_robot(robot_name), seed=1, internal_step_s=internal_step_s, initial_state=InitialState(pitch_rad=0.03)
     )
@@ -160,7 +159,7 @@ def main(argv: list[str] | None = None) -> None:
     solver_us = statistics.median(run[1] / steps * 1e6 for run in runs)
     final = runs[0][2]
     print(f"robot {args.robot}: {steps} steps of {CONTROL_PERIOD_S * 1e3:.0f} ms, "
-          f"internal step {DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms, "
+          f"internal step {default_internal_step_s(load_robot(args.robot), 'rolling') * 1e3:.3g} ms, "
           f"ride ended upright={not final.fallen} at x={final.x_m:.2f} m, "
           f"max |pitch| {math.degrees(runs[0][3]):.1f} deg")
     for label, value in (("best", per_step_us[0]), ("median", statistics.median(per_step_us))):

@@ -9,7 +9,15 @@ import numpy as np
 from plant import motor
 from plant.disturbance import Push, SensorFault
 from plant.imu import ImuModel, ImuSample
-from plant.model import CONTACTS, Kinematics, Multibody, gravity_vector_m_s2, pitch_from_vertical_rad, yaw_rad
+from plant.model import (
+    CONTACTS,
+    Kinematics,
+    Multibody,
+    PlantSolverError,
+    gravity_vector_m_s2,
+    pitch_from_vertical_rad,
+    yaw_rad,
+)
 from plant.robot import Robot
 from plant.state import BodyState, InitialState, StepResult, TruthState
 
@@ -19,6 +27,17 @@ DEFAULT_CONTROL_PERIOD_S = 0.01
 # more accurate than 1 ms without re-seating; the penalty tyre's friction has a time
 # constant of about 2 ms on the hobby robot and needs 0.5 ms (1 ms: 0.9 % off in pitch).
 DEFAULT_INTERNAL_STEP_S = {"rolling": 0.002, "stand": 0.002, "penalty": 0.0005}
+# A motor rotor turns N times its wheel's angle relative to the chassis; the solver tracks that
+# angle from one sub-step to the next, which takes less than half a turn per sub-step. The
+# default step keeps the rotor at its no-load speed to a quarter turn (twice that speed is the limit).
+ROTOR_TURN_PER_STEP_RAD = math.pi / 2
+ROTOR_TURN_LIMIT_RAD = 0.9 * math.pi
+
+
+def default_internal_step_s(robot: Robot, contact: str) -> float:
+    """The contact's default sub-step, shorter for a motor whose rotor spins faster than a quarter turn in it."""
+    rotor_no_load_rad_s = robot.no_load_speed_rad_s * robot.gear_ratio
+    return min(DEFAULT_INTERNAL_STEP_S[contact], ROTOR_TURN_PER_STEP_RAD / rotor_no_load_rad_s)
 
 
 class Plant:
@@ -30,7 +49,7 @@ class Plant:
                  reseat_at_input_jumps: bool = True) -> None:
         """Build the model for robot; seed fixes every random number (same seed, same outputs).
 
-        internal_step_s: longest solver sub-step; None takes DEFAULT_INTERNAL_STEP_S[contact].
+        internal_step_s: longest solver sub-step; None takes default_internal_step_s(robot, contact).
 
         reseat_at_input_jumps=False integrates across PWM and push changes without
         restarting the integrator (first-order error in the step; for comparisons only).
@@ -39,7 +58,7 @@ class Plant:
         if contact not in CONTACTS:
             raise ValueError(f"contact must be one of {CONTACTS}, got {contact!r}")
         if internal_step_s is None:
-            internal_step_s = DEFAULT_INTERNAL_STEP_S[contact]
+            internal_step_s = default_internal_step_s(robot, contact)
         _check_positive("internal_step_s", internal_step_s)
         self.robot = robot
         self.contact = contact
@@ -100,7 +119,18 @@ class Plant:
         self._apply_pushes(self.time_s, self.time_s + dt_s)
         self._model.advance(dt_s)
         self._truth, self._sample = self._observe(dt_s)
+        self._check_rotor_speed(self._truth)
         return StepResult(truth=self._truth, imu=self._sample)
+
+    def _check_rotor_speed(self, truth: TruthState) -> None:
+        """PlantSolverError when a rotor turned too far in one sub-step for its angle to be tracked."""
+        wheel_rad_s = max(abs(truth.wheel_speed_left_rad_s), abs(truth.wheel_speed_right_rad_s))
+        turn_rad = wheel_rad_s * self.robot.gear_ratio * self.internal_step_s
+        if turn_rad > ROTOR_TURN_LIMIT_RAD:
+            raise PlantSolverError(
+                f"a motor rotor turned {turn_rad:.2f} rad in one {self.internal_step_s * 1e3:g} ms sub-step at "
+                f"t = {truth.time_s:.3f} s (wheel {wheel_rad_s:.1f} rad/s relative to the chassis): give a "
+                f"shorter internal_step_s, below {ROTOR_TURN_PER_STEP_RAD / turn_rad * self.internal_step_s:.2e} s")
 
     # ---- disturbances -------------------------------------------------
     def set_motor_circuit(self, circuit: str) -> None:

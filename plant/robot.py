@@ -81,11 +81,6 @@ class Robot:
     vibration_gyro_dps_per_rad_s: float
 
     @property
-    def wheel_axial_inertia_total_kg_m2(self) -> float:
-        """Wheel spin inertia including the motor rotor reflected through the gear."""
-        return self.wheel_inertia_axial_kg_m2 + self.gear_ratio**2 * self.motor_rotor_inertia_kg_m2
-
-    @property
     def motor_damping_nm_s_per_rad(self) -> float:
         """Back-EMF braking of one shorted motor at the wheel, plus gearbox friction."""
         back_emf = self.gear_ratio**2 * self.motor_kt_nm_per_a * self.motor_ke_v_s_per_rad

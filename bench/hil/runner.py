@@ -26,6 +26,7 @@ from pathlib import Path
 from bench.errors import BenchError
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogWriter
+from plant import PlantSolverError
 
 REPLY_TIMEOUT_S = 2.0
 RESEND_MAX_S = 0.3      # a reply this late means a lost sample or reply: send the sample again
@@ -237,7 +238,10 @@ class LockstepRunner:
         send()
         actuator = self._reply("BALANCE_ACTUATOR", n, time_us, send, timed=True)
         # the plant steps while the firmware still packs and sends its BALANCE_STATE
-        result = self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
+        try:
+            result = self.plant.step(actuator.pwm_left, actuator.pwm_right, self.period_us * 1e-6)
+        except PlantSolverError as exc:
+            raise RideError(f"the plant failed at step {n} (t = {time_us / 1e6:.2f} s): {exc}") from exc
         state = self._reply("BALANCE_STATE", n, time_us, send, timed=False)
         self.log.append(truth, actuator, state)
         if actuator.flags & self.mav.dialect.BALANCE_STATUS_FAILSAFE_LINK:

@@ -21,17 +21,23 @@ def quiet(robot: plant.Robot, **changes) -> plant.Robot:
 def linear_pendulum_matrices(robot: plant.Robot, motor_damping_nm_s_per_rad: float):
     """Mass, damping, stiffness of the planar two-wheeled inverted pendulum in q = (x_axle, pitch).
 
-    Derived here from the Lagrangian (both wheels rolling together, chassis COM
-    at height l above the axle, motor torque between wheel and chassis):
-    T = 1/2 (2 m_w + 2 J_w / r^2) x'^2 + 1/2 M |v_com|^2 + 1/2 I_c th'^2,
+    Derived here from the Lagrangian (both wheels rolling together, chassis COM at height l
+    above the axle, each motor's housing fixed to the chassis and its rotor geared N:1 to the
+    wheel's angle relative to the chassis, motor torque between wheel and chassis):
+    T = 1/2 (2 m_w + 2 J_w / r^2) x'^2 + 1/2 M |v_com|^2 + 1/2 I_c th'^2
+        + 2 * 1/2 J_rotor (th' + N (x'/r - th'))^2,
     V = M g l cos th, motor work tau (dx / r - dth) with tau = -c (x'/r - th').
     """
     r = robot.wheel_radius_m
+    n = robot.gear_ratio
     m_chassis = robot.chassis_mass_kg
     com_m = robot.chassis_com_height_m
-    j_wheel = robot.wheel_inertia_axial_kg_m2 + robot.gear_ratio**2 * robot.motor_rotor_inertia_kg_m2
-    mass = np.array([[2 * robot.wheel_mass_kg + 2 * j_wheel / r**2 + m_chassis, m_chassis * com_m],
-                     [m_chassis * com_m, robot.chassis_inertia_yy_kg_m2 + m_chassis * com_m**2]])
+    j_wheel = robot.wheel_inertia_axial_kg_m2
+    j_rotors = 2 * robot.motor_rotor_inertia_kg_m2
+    mass = np.array([[2 * robot.wheel_mass_kg + 2 * j_wheel / r**2 + m_chassis + j_rotors * n**2 / r**2,
+                      m_chassis * com_m - j_rotors * n * (n - 1) / r],
+                     [m_chassis * com_m - j_rotors * n * (n - 1) / r,
+                      robot.chassis_inertia_yy_kg_m2 + m_chassis * com_m**2 + j_rotors * (n - 1) ** 2]])
     c = 2 * motor_damping_nm_s_per_rad
     damping = c * np.array([[1 / r**2, -1 / r], [-1 / r, 1.0]])
     stiffness = np.array([[0.0, 0.0], [0.0, -m_chassis * GRAVITY_M_S2 * com_m]])

@@ -12,15 +12,17 @@ import plant
 
 # An aggressive ride: a balancing state feedback (LQR gains computed offline
 # for the seed robot's linear model) chases a speed reference that jumps
-# between +1 and -1 m/s every 0.3 s, so the PWM saturates at +-255 and the
-# chassis pitches by +-10 deg; a steering term turns it at the same time.
+# between +0.8 and -0.8 m/s every 0.3 s, so the PWM saturates at +-255 in half
+# the steps and the chassis pitches by up to 17 deg; a steering term turns it
+# at the same time.
 MANOEUVRE_S = 2.0
-GAINS = (1206.0, 168.0, 533.0)  # PWM per rad, per rad/s, per m/s
+SPEED_STEP_M_S = 0.8
+GAINS = (1312.0, 213.0, 533.0)  # PWM per rad, per rad/s, per m/s
 REFERENCE_STEP_S = 1e-4
 
 
 def _pwm(truth: plant.TruthState) -> tuple[float, float]:
-    reference_m_s = 1.0 if int(truth.time_s / 0.3) % 2 == 0 else -1.0
+    reference_m_s = SPEED_STEP_M_S if int(truth.time_s / 0.3) % 2 == 0 else -SPEED_STEP_M_S
     k_pitch, k_rate, k_speed = GAINS
     drive = k_pitch * truth.pitch_rad + k_rate * truth.pitch_rate_rad_s + k_speed * (truth.velocity_m_s - reference_m_s)
     steer = 30.0 * (1.0 - truth.yaw_rate_rad_s)
@@ -51,7 +53,8 @@ def test_default_step_converges_to_the_fine_reference():
     pitch_error_deg, force_error = _errors(None)
     swing_deg = math.degrees(np.ptp(_trajectory(REFERENCE_STEP_S)[0]))
     print(
-        f"\ndefault {plant.DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms vs 0.1 ms: max pitch error "
+        f"\ndefault {plant.default_internal_step_s(plant.load_robot('seed'), 'rolling') * 1e3:g} ms vs 0.1 ms: "
+        f"max pitch error "
         f"{pitch_error_deg:.4f} deg over a {swing_deg:.1f} deg swing, "
         f"max IMU specific-force error {force_error:.4f} m/s^2"
     )
