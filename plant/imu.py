@@ -1,9 +1,9 @@
 """ADXL345 accelerometer and ITG3200 gyro: physical signals to raw int16 counts.
 
-Per sample and axis: counts = saturate(round(sensitivity * (signal + bias + noise))).
-White noise has the standard deviation density * sqrt(bandwidth) of the
-configured output filter; the biases start at a seeded random offset within
-the data-sheet limits and then random-walk; optional vibration noise grows
+Per sample and axis: counts = saturate(round(sensitivity * (filtered signal + bias + noise))).
+The signal passes the chip's own filter first (plant.imu_filter). White noise has the
+standard deviation density * sqrt(bandwidth) of the configured output filter; the
+biases start at a seeded random offset within the data-sheet limits and then random-walk; optional vibration noise grows
 with wheel speed. All randomness comes from child streams of one seed, one
 stream per source, so changing one source never shifts another.
 """
@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from plant.disturbance import SensorFault
+from plant.imu_filter import ChipFilters
 from plant.robot import Robot
 
 STANDARD_GRAVITY_M_S2 = 9.80665  # 1 g as the sensor's sensitivity is specified
@@ -86,6 +87,7 @@ class ImuModel:
         self._last_counts = {"accel": (0, 0, 0), "gyro": (0, 0, 0)}
         self._accel_std_g = self.accel_noise_std_g
         self._gyro_std_dps = self.gyro_noise_std_dps
+        self.filters = ChipFilters(robot)
 
     def _initial_bias(self, stream: str, sigma: tuple, limit: tuple, scale: float) -> list[float]:
         draws = self._normals[stream].take(3)
@@ -107,7 +109,8 @@ class ImuModel:
                wheel_speed_rad_s: float) -> ImuSample:
         """Raw sample at time_s for chip-axis signals; dt_s since the previous sample drives the bias walk."""
         self._walk_biases(dt_s)
-        accel_g, gyro_dps = self._noisy_signals(specific_force_m_s2, angular_velocity_rad_s, wheel_speed_rad_s)
+        force, omega = self.filters.advance(dt_s, specific_force_m_s2, angular_velocity_rad_s)
+        accel_g, gyro_dps = self._noisy_signals(force, omega, wheel_speed_rad_s)
         accel = _counts(accel_g, self._robot.accel_sensitivity_lsb_per_g, self._robot.accel_saturation_counts)
         gyro = _counts(gyro_dps, self._robot.gyro_sensitivity_lsb_per_dps, self._robot.gyro_saturation_counts)
         if self.faults:

@@ -60,11 +60,13 @@ class Robot:
     # IMU mount on the chassis
     imu_mount_m: Vec3
     imu_orientation_deg: Vec3
+    imu_output_phase_s: float  # the chips take output samples at this phase of their period
     # ADXL345 accelerometer
     accel_sensitivity_lsb_per_g: float
     accel_saturation_counts: int  # counts clip to [-N, N - 1]
     accel_noise_density_ug_per_rthz: Vec3
     accel_bandwidth_hz: float
+    accel_output_rate_hz: float  # output data rate (BW_RATE); its decimation filter averages one period
     accel_offset_sigma_mg: Vec3
     accel_offset_max_mg: Vec3
     accel_bias_walk_mg_per_rts: float
@@ -73,6 +75,9 @@ class Robot:
     gyro_saturation_counts: int  # counts clip to [-N, N - 1]
     gyro_noise_density_dps_per_rthz: float
     gyro_bandwidth_hz: float
+    gyro_filter_delay_s: float  # the low-pass's delay at low frequency
+    gyro_internal_rate_hz: float  # the low-pass runs at this rate
+    gyro_output_rate_hz: float  # internal rate / (SMPLRT_DIV + 1)
     gyro_bias_sigma_dps: float
     gyro_bias_max_dps: float
     gyro_bias_walk_dps_per_rts: float
@@ -102,7 +107,7 @@ _INT_FIELDS = {f.name for f in dataclasses.fields(Robot) if f.type == "int"}
 _TEXT_FIELDS = {"name", "description"}
 _SIGNED_FIELDS = {"chassis_com_forward_m", "imu_mount_m", "imu_orientation_deg"}
 _MAY_BE_ZERO = {
-    "chassis_com_height_m", "driver_deadband_pwm", "motor_rotor_inertia_kg_m2",
+    "chassis_com_height_m", "driver_deadband_pwm", "motor_rotor_inertia_kg_m2", "imu_output_phase_s",
     "gearbox_viscous_friction_nm_s_per_rad", "tyre_contact_damping_n_s_per_m",
     "accel_noise_density_ug_per_rthz", "accel_offset_sigma_mg", "accel_offset_max_mg",
     "accel_bias_walk_mg_per_rts", "gyro_noise_density_dps_per_rthz", "gyro_bias_sigma_dps",

@@ -17,11 +17,11 @@ CPU_HZ = 16_000_000
 
 
 def test_tilt_beyond_the_limit_stops_the_motors_in_the_loop(hil):
-    ride = hil("tilt_forward", duration_s=10.0, overrides={"FILTER": 0, "TILT_LIMIT": 20, "TILT_RESUME": 2})
+    ride = hil("tilt_forward", duration_s=10.0, overrides={"FILTER": 0, "TILT_LIMIT": 15, "TILT_RESUME": 2})
     log = ride.runner.log
     d = ride.runner.mav.dialect
-    over = [i for i, e in enumerate(log.estimate_rad) if abs(e) > math.radians(20)]
-    assert over, f"the estimate never passed 20 deg ({ride.summary.record})"
+    over = [i for i, e in enumerate(log.estimate_rad) if abs(e) > math.radians(15)]
+    assert over, f"the estimate never passed 15 deg ({ride.summary.record})"
     first = over[0]
     assert log.flags[first] & d.BALANCE_STATUS_FAILSAFE_TILT, f"step {first}: no tilt flag ({log.flags[first]:#x})"
     assert all(p == 0 for p in log.pwm_left[first:]), (

@@ -104,12 +104,17 @@ def _noise_free(robot: plant.Robot, **kwargs) -> plant.Plant:
 
 
 def test_gyro_y_reads_the_pitch_rate_while_falling(robot):
+    """The falling chassis's pitch rate grows exponentially; the gyro reads it as it was the chip's
+    filter delay ago (interpolated between the last two control periods on the log scale)."""
     p = _noise_free(robot, motor_circuit="open", initial_state=plant.InitialState(pitch_rad=0.05))
-    result = run(p, 0, 0, 0.3)[-1]
-    expected = round(math.degrees(result.truth.pitch_rate_rad_s) * GYRO_LSB_PER_DPS)
-    assert result.imu.gyro_y == expected and result.truth.pitch_rate_rad_s > 0.1, (
-        f"{robot.name}: gyro y {result.imu.gyro_y} counts, pitch rate {result.truth.pitch_rate_rad_s:.4f} rad/s "
-        f"-> {expected} counts")
+    before, result = run(p, 0, 0, 0.3)[-2:]
+    rate_now, rate_before = result.truth.pitch_rate_rad_s, before.truth.pitch_rate_rad_s
+    fraction = robot.gyro_filter_delay_s / (result.truth.time_s - before.truth.time_s)
+    delayed = rate_now * (rate_before / rate_now) ** fraction
+    expected = math.degrees(delayed) * GYRO_LSB_PER_DPS
+    assert rate_now > 0.1 and abs(result.imu.gyro_y - expected) <= 0.01 * expected + 1, (
+        f"{robot.name}: gyro y {result.imu.gyro_y} counts, the pitch rate {robot.gyro_filter_delay_s * 1e3:g} ms "
+        f"earlier {delayed:.4f} rad/s -> {expected:.0f} counts (now {rate_now:.4f} rad/s)")
 
 
 def test_accelerometer_sees_the_point_kinematics_of_the_fall(seed_robot):
