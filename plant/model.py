@@ -162,7 +162,9 @@ class Multibody:
         self.wheels = [self._add_wheel(pose, side) for side in (+1, -1)]
         self.motors = [self._add_motor(side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
         self._gears: list[tuple[int, int]] = []  # (gear constraint, data node of its rotor angle)
-        self.rotors = [self._add_rotor(pose, side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
+        has_rotors = self.robot.motor_rotor_inertia_kg_m2 > 0   # a robot file may leave them out
+        self.rotors = [self._add_rotor(pose, side, wheel) for side, wheel in zip((+1, -1), self.wheels)
+                       if has_rotors]
         self._motor_torque_nm = [0.0, 0.0]
         self._motor_damping = [self.motor_damping_nm_s_per_rad] * 2
         self._push_load = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # force (N) and torque (N m) at the COM, world
@@ -508,7 +510,7 @@ class Multibody:
 
     def body_states(self) -> list[BodyState]:
         """Mass properties and motion of the chassis, the wheels and the motor rotors."""
-        names = ("chassis", "wheel_left", "wheel_right", "rotor_left", "rotor_right")
+        names = ("chassis", "wheel_left", "wheel_right", "rotor_left", "rotor_right")[:3 + len(self.rotors)]
         inertias = (self._chassis_inertia(), self._wheel_inertia(), self._wheel_inertia(), self._rotor_inertia(),
                     self._rotor_inertia())
         masses = (self._chassis_body_mass_kg(), self.robot.wheel_mass_kg, self.robot.wheel_mass_kg,

@@ -93,3 +93,13 @@ def test_rotor_on_the_wheel_spin_would_be_told_apart(seed_robot):
     assert on_wheel / relative - 1 > 0.05, (
         f"the pendulum's fall rate with the rotor on the wheel's spin ({on_wheel:.4f}/s) is within 5 % of the one "
         f"with the rotor on the relative angle ({relative:.4f}/s): the fall-rate tests would not see a misplaced rotor")
+
+
+def test_a_robot_file_without_rotor_inertia_has_no_rotor_bodies(seed_robot):
+    robot = dataclasses.replace(seed_robot, motor_rotor_inertia_kg_m2=0.0)
+    p, times, pitches = _fall(robot)
+    names = [body.name for body in p.body_states()]
+    assert names == ["chassis", "wheel_left", "wheel_right"], f"bodies of a robot without rotor inertia: {names}"
+    measured = fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
+    expected = unstable_eigenvalue(robot, robot.gearbox_viscous_friction_nm_s_per_rad)
+    assert abs(measured / expected - 1) < 0.01, f"fall rate {measured:.4f}/s, pendulum without rotors {expected:.4f}/s"
