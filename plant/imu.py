@@ -3,8 +3,8 @@
 Per sample and axis: counts = saturate(round(sensitivity * (filtered signal + bias + noise))).
 The signal passes the chip's own filter first (plant.imu_filter). White noise has the
 standard deviation density * sqrt(bandwidth) of the configured output filter; the
-biases start at a seeded random offset within the data-sheet limits and then random-walk; optional vibration noise grows
-with wheel speed. All randomness comes from child streams of one seed, one
+biases start at a seeded random offset within the data-sheet limits and then
+random-walk; optional vibration noise grows with wheel speed. All randomness comes from child streams of one seed, one
 stream per source, so changing one source never shifts another.
 """
 

@@ -21,8 +21,6 @@ from __future__ import annotations
 import math
 from collections import deque
 
-import numpy as np
-
 from plant.robot import Robot
 
 
@@ -44,15 +42,13 @@ def second_order_lowpass(bandwidth_hz: float, delay_s: float) -> tuple[float, fl
     return omega0, delay_s * omega0 / 2
 
 
-def _biquad(omega0: float, zeta: float, rate_hz: float, prewarp_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear-transform coefficients (b, a) of the low-pass, prewarped at prewarp_hz."""
+def _biquad(omega0: float, zeta: float, rate_hz: float, prewarp_hz: float) -> tuple[float, ...]:
+    """Bilinear-transform coefficients (b0, b1, b2, a1, a2; a0 = 1) of the low-pass, prewarped at prewarp_hz."""
     omega_p = 2 * math.pi * prewarp_hz
     k = omega_p / math.tan(omega_p / (2 * rate_hz))      # s = k (z - 1) / (z + 1)
     w2 = omega0**2
     a0 = k * k + 2 * zeta * omega0 * k + w2
-    b = np.array([w2, 2 * w2, w2]) / a0
-    a = np.array([1.0, (2 * w2 - 2 * k * k) / a0, (k * k - 2 * zeta * omega0 * k + w2) / a0])
-    return b, a
+    return (w2 / a0, 2 * w2 / a0, w2 / a0, (2 * w2 - 2 * k * k) / a0, (k * k - 2 * zeta * omega0 * k + w2) / a0)
 
 
 class GyroFilter:
@@ -61,8 +57,7 @@ class GyroFilter:
     def __init__(self, robot: Robot) -> None:
         omega0, zeta = second_order_lowpass(robot.gyro_bandwidth_hz, robot.gyro_filter_delay_s)
         self.tick_s = 1.0 / robot.gyro_internal_rate_hz
-        b, a = _biquad(omega0, zeta, robot.gyro_internal_rate_hz, robot.gyro_bandwidth_hz)
-        self._coefficients = (*b.tolist(), *a[1:].tolist())
+        self._coefficients = _biquad(omega0, zeta, robot.gyro_internal_rate_hz, robot.gyro_bandwidth_hz)
         self.output_ticks = _ticks(robot.gyro_internal_rate_hz / robot.gyro_output_rate_hz, "gyro")
         self.phase_ticks = round(robot.imu_output_phase_s / self.tick_s) % self.output_ticks
         self._state: list[list[float]] = []        # per axis: x[n-1], x[n-2], y[n-1], y[n-2]

@@ -142,7 +142,8 @@ class Multibody:
         self.mbs = self.system_container.AddSystem()
         self._build(initial)
         self.mbs.Assemble()
-        self._data_index = self._data_coordinate_index()
+        data_index = self._data_coordinate_index()
+        self._rotor_angles = [(gear, data_index[int(turns)]) for gear, turns in self._gears]
         self._axle_local = self.chassis_local_m((0.0, 0.0, 0.0))
         self._imu_local = self.chassis_local_m(self.robot.imu_mount_m)
         self._start_solver()
@@ -158,13 +159,12 @@ class Multibody:
         pose = _InitialPose(self.robot, initial, self.contact, self.slope_rad)
         self._pose = pose
         self.chassis = self._add_body(pose.chassis_position, pose.rotation, pose.chassis_velocity, pose.chassis_omega,
-                                      self._chassis_body_mass_kg(), self._chassis_inertia())
+                                      self.robot.chassis_mass_kg, self._chassis_inertia())
         self.wheels = [self._add_wheel(pose, side) for side in (+1, -1)]
         self.motors = [self._add_motor(side, wheel) for side, wheel in zip((+1, -1), self.wheels)]
         self._gears: list[tuple[int, int]] = []  # (gear constraint, data node of its rotor angle)
-        has_rotors = self.robot.motor_rotor_inertia_kg_m2 > 0   # a robot file may leave them out
         self.rotors = [self._add_rotor(pose, side, wheel) for side, wheel in zip((+1, -1), self.wheels)
-                       if has_rotors]
+                       if self.robot.has_motor_rotors]
         self._motor_torque_nm = [0.0, 0.0]
         self._motor_damping = [self.motor_damping_nm_s_per_rad] * 2
         self._push_load = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))  # force (N) and torque (N m) at the COM, world
@@ -184,10 +184,6 @@ class Multibody:
     def _rotor_mass_kg(self) -> float:
         """Each rotor body's mass: a share of the chassis mass, for a regular mass matrix (see _add_rotor)."""
         return ROTOR_MASS_SHARE * self.robot.chassis_mass_kg
-
-    def _chassis_body_mass_kg(self) -> float:
-        """The chassis body: all of the chassis mass (the rotor bodies carry only their spin)."""
-        return self.robot.chassis_mass_kg
 
     def _rotor_inertia(self) -> tuple[float, float, float]:
         """Rotor inertia in the chassis axes: its spin axis parallel to the axle (y), a disc's transverse."""
@@ -433,18 +429,20 @@ class Multibody:
     # seed robot); it is kept within ROTOR_ANGLE_WRAP_RAD by moving the angle and the gear's
     # offset by the same whole turns, which leaves the constraint and the state as they are.
     def _wrap_rotor_angles(self) -> None:
+        if not self._rotor_angles:
+            return
         system = self.mbs.systemData
-        data = None
-        for gear, turns in self._gears:
-            if data is None:
-                data = system.GetDataCoordinates(self.exu.ConfigurationType.Current)
-            index = self._data_index[int(turns)]
+        data = system.GetDataCoordinates(self.exu.ConfigurationType.Current)
+        wrapped = False
+        for gear, index in self._rotor_angles:
             if abs(data[index]) > ROTOR_ANGLE_WRAP_RAD:
                 shift = 2 * math.pi * round(data[index] / (2 * math.pi))
                 data[index] -= shift
                 self.mbs.SetObjectParameter(gear, "offset", self.mbs.GetObjectParameter(gear, "offset") + shift)
-                for configuration in (self.exu.ConfigurationType.Current, self.exu.ConfigurationType.StartOfStep):
-                    system.SetDataCoordinates(data, configuration)
+                wrapped = True
+        if wrapped:
+            for configuration in (self.exu.ConfigurationType.Current, self.exu.ConfigurationType.StartOfStep):
+                system.SetDataCoordinates(data, configuration)
 
     def _rest_acceleration(self) -> np.ndarray:
         """exudyn's consistent accelerations for the initial configuration and the inputs now written."""
@@ -513,7 +511,7 @@ class Multibody:
         names = ("chassis", "wheel_left", "wheel_right", "rotor_left", "rotor_right")[:3 + len(self.rotors)]
         inertias = (self._chassis_inertia(), self._wheel_inertia(), self._wheel_inertia(), self._rotor_inertia(),
                     self._rotor_inertia())
-        masses = (self._chassis_body_mass_kg(), self.robot.wheel_mass_kg, self.robot.wheel_mass_kg,
+        masses = (self.robot.chassis_mass_kg, self.robot.wheel_mass_kg, self.robot.wheel_mass_kg,
                   self._rotor_mass_kg(), self._rotor_mass_kg())
         bodies = (self.chassis, *self.wheels, *self.rotors)
         return [self._body_state(*item) for item in zip(names, masses, inertias, bodies)]

@@ -36,6 +36,8 @@ ROTOR_TURN_LIMIT_RAD = 0.9 * math.pi
 
 def default_internal_step_s(robot: Robot, contact: str) -> float:
     """The contact's default sub-step, shorter for a motor whose rotor spins faster than a quarter turn in it."""
+    if not robot.has_motor_rotors:
+        return DEFAULT_INTERNAL_STEP_S[contact]
     rotor_no_load_rad_s = robot.no_load_speed_rad_s * robot.gear_ratio
     return min(DEFAULT_INTERNAL_STEP_S[contact], ROTOR_TURN_PER_STEP_RAD / rotor_no_load_rad_s)
 
@@ -124,6 +126,8 @@ class Plant:
 
     def _check_rotor_speed(self, truth: TruthState) -> None:
         """PlantSolverError when a rotor turned too far in one sub-step for its angle to be tracked."""
+        if not self.robot.has_motor_rotors:
+            return
         wheel_rad_s = max(abs(truth.wheel_speed_left_rad_s), abs(truth.wheel_speed_right_rad_s))
         turn_rad = wheel_rad_s * self.robot.gear_ratio * self.internal_step_s
         if turn_rad > ROTOR_TURN_LIMIT_RAD:
@@ -241,14 +245,8 @@ class Plant:
 def _chip_rotation(orientation_deg: tuple[float, float, float]) -> np.ndarray:
     """Chip axes in body axes from roll, pitch, yaw (deg), applied x then y then z (fixed axes)."""
     roll, pitch, yaw = (math.radians(a) for a in orientation_deg)
-    cx, sx, cy, sy, cz, sz = (
-        math.cos(roll),
-        math.sin(roll),
-        math.cos(pitch),
-        math.sin(pitch),
-        math.cos(yaw),
-        math.sin(yaw),
-    )
+    cx, sx, cy, sy = math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch)
+    cz, sz = math.cos(yaw), math.sin(yaw)
     rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
     ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
     rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])

@@ -86,6 +86,11 @@ class Robot:
     vibration_gyro_dps_per_rad_s: float
 
     @property
+    def has_motor_rotors(self) -> bool:
+        """Whether the motors' rotors carry inertia to model (a robot file may set it to 0)."""
+        return self.motor_rotor_inertia_kg_m2 > 0
+
+    @property
     def motor_damping_nm_s_per_rad(self) -> float:
         """Back-EMF braking of one shorted motor at the wheel, plus gearbox friction."""
         back_emf = self.gear_ratio**2 * self.motor_kt_nm_per_a * self.motor_ke_v_s_per_rad

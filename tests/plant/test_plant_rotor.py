@@ -103,3 +103,13 @@ def test_a_robot_file_without_rotor_inertia_has_no_rotor_bodies(seed_robot):
     measured = fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
     expected = unstable_eigenvalue(robot, robot.gearbox_viscous_friction_nm_s_per_rad)
     assert abs(measured / expected - 1) < 0.01, f"fall rate {measured:.4f}/s, pendulum without rotors {expected:.4f}/s"
+
+
+def test_without_rotor_inertia_the_sub_step_is_the_contacts_own():
+    """The hobby robot's fast N20 rotor shortens its default sub-step; without rotors nothing is tracked."""
+    hobby = plant.load_robot("hobby")
+    with_rotors = plant.default_internal_step_s(hobby, "rolling")
+    without = plant.default_internal_step_s(dataclasses.replace(hobby, motor_rotor_inertia_kg_m2=0.0), "rolling")
+    assert with_rotors < plant.DEFAULT_INTERNAL_STEP_S["rolling"] == without, (
+        f"hobby default sub-step {with_rotors * 1e3:.3f} ms with rotors, {without * 1e3:.3f} ms without; "
+        f"the contact's own is {plant.DEFAULT_INTERNAL_STEP_S['rolling'] * 1e3:g} ms")
