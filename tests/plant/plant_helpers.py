@@ -52,6 +52,34 @@ def unstable_eigenvalue(robot: plant.Robot, motor_damping_nm_s_per_rad: float) -
     return float(max(np.linalg.eigvals(system).real))
 
 
+FALL_START_PITCH_RAD = 1e-4
+FALL_END_PITCH_RAD = 0.03
+MAX_FALL_STEPS = 2000      # 20 s of control periods: a robot that has not fallen by then has no fall rate
+
+
+def fall(robot: plant.Robot, circuit: str = "open"):
+    """A fall from FALL_START_PITCH_RAD with PWM 0 until FALL_END_PITCH_RAD (at most MAX_FALL_STEPS):
+    returns (the plant, times s, pitches rad) of the steps on the way."""
+    p = plant.Plant(robot, seed=0, motor_circuit=circuit,
+                    initial_state=plant.InitialState(pitch_rad=FALL_START_PITCH_RAD))
+    times, pitches = [], []
+    for _ in range(MAX_FALL_STEPS):
+        if abs(p.truth().pitch_rad) >= FALL_END_PITCH_RAD:
+            break
+        truth = p.step(0, 0).truth
+        times.append(truth.time_s)
+        pitches.append(truth.pitch_rad)
+    assert abs(p.truth().pitch_rad) >= FALL_END_PITCH_RAD, (
+        f"{robot.name} ({circuit} circuit) still within {FALL_END_PITCH_RAD} rad of upright "
+        f"after {MAX_FALL_STEPS} steps")
+    return p, times, pitches
+
+
+def fall_rate(times_s, pitches_rad) -> float:
+    """The exponential growth rate (1/s) of a fall recorded by fall()."""
+    return fitted_growth_rate(times_s, pitches_rad, low=20 * FALL_START_PITCH_RAD, high=0.02)
+
+
 def fitted_growth_rate(times_s, values, low: float, high: float) -> float:
     """Slope of log|value| against time over the samples with low <= |value| <= high."""
     times_s = np.asarray(times_s)

@@ -6,27 +6,13 @@ import dataclasses
 
 import numpy as np
 import pytest
-from plant_helpers import GRAVITY_M_S2, fitted_growth_rate, unstable_eigenvalue
+from plant_helpers import GRAVITY_M_S2, fall, fall_rate, unstable_eigenvalue
 
 import plant
 
-START_PITCH_RAD = 1e-4
-END_PITCH_RAD = 0.03
-MAX_FALL_STEPS = 2000      # 20 s of control periods: a robot that has not fallen by then has no fall rate
-
 
 def _fall_rate(robot: plant.Robot, circuit: str) -> float:
-    p = plant.Plant(robot, seed=0, motor_circuit=circuit, initial_state=plant.InitialState(pitch_rad=START_PITCH_RAD))
-    times, pitches = [], []
-    for _ in range(MAX_FALL_STEPS):
-        if abs(p.truth().pitch_rad) >= END_PITCH_RAD:
-            break
-        result = p.step(0, 0)
-        times.append(result.truth.time_s)
-        pitches.append(result.truth.pitch_rad)
-    assert abs(p.truth().pitch_rad) >= END_PITCH_RAD, (
-        f"{robot.name} ({circuit} circuit) still within {END_PITCH_RAD} rad of upright after {MAX_FALL_STEPS} steps")
-    return fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
+    return fall_rate(*fall(robot, circuit)[1:])
 
 
 def test_open_circuit_fall_rate_matches_analytic_eigenvalue(robot):

@@ -14,12 +14,9 @@ import dataclasses
 import math
 
 import numpy as np
-from plant_helpers import GRAVITY_M_S2, fitted_growth_rate, unstable_eigenvalue
+from plant_helpers import GRAVITY_M_S2, fall, fall_rate, unstable_eigenvalue
 
 import plant
-
-START_PITCH_RAD = 1e-4
-MAX_STEPS = 2000
 
 
 def _held_wheels(robot: plant.Robot) -> plant.Robot:
@@ -35,21 +32,8 @@ def _rotor_rates(p: plant.Plant) -> tuple[float, float]:
     return bodies["rotor_left"].angular_velocity_body_rad_s[1], bodies["chassis"].angular_velocity_body_rad_s[1]
 
 
-def _fall(robot: plant.Robot):
-    p = plant.Plant(robot, seed=0, motor_circuit="open", initial_state=plant.InitialState(pitch_rad=START_PITCH_RAD))
-    times, pitches = [], []
-    for _ in range(MAX_STEPS):
-        if abs(p.truth().pitch_rad) >= 0.03:
-            break
-        truth = p.step(0, 0).truth
-        times.append(truth.time_s)
-        pitches.append(truth.pitch_rad)
-    assert abs(p.truth().pitch_rad) >= 0.03, f"{robot.name}: no fall within {MAX_STEPS} steps"
-    return p, times, pitches
-
-
 def test_a_rotor_turns_n_times_its_wheel_relative_to_the_chassis(robot):
-    p, _, _ = _fall(robot)
+    p, _, _ = fall(robot)
     rotor_rad_s, chassis_rad_s = _rotor_rates(p)
     wheel_rad_s = p.truth().wheel_speed_left_rad_s          # relative to the chassis
     assert np.isclose(rotor_rad_s - chassis_rad_s, robot.gear_ratio * wheel_rad_s, rtol=1e-6), (
@@ -58,7 +42,7 @@ def test_a_rotor_turns_n_times_its_wheel_relative_to_the_chassis(robot):
 
 
 def test_held_wheels_turn_the_rotors_at_n_times_the_pitch_rate(robot):
-    p, _, _ = _fall(_held_wheels(robot))
+    p, _, _ = fall(_held_wheels(robot))
     rotor_rad_s, chassis_rad_s = _rotor_rates(p)
     relative = (rotor_rad_s - chassis_rad_s) / chassis_rad_s
     print(f"{robot.name}: rotor relative rate / pitch rate {relative:.4f}, -N = {-robot.gear_ratio:g}")
@@ -68,8 +52,8 @@ def test_held_wheels_turn_the_rotors_at_n_times_the_pitch_rate(robot):
 
 
 def test_rotor_reaction_slows_the_fall_over_held_wheels(robot):
-    _, times, pitches = _fall(_held_wheels(robot))
-    measured = fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
+    _, times, pitches = fall(_held_wheels(robot))
+    measured = fall_rate(times, pitches)
     m, com_m = robot.chassis_mass_kg, robot.chassis_com_height_m
     reflected = 2 * robot.motor_rotor_inertia_kg_m2 * (robot.gear_ratio - 1) ** 2
     inertia = robot.chassis_inertia_yy_kg_m2 + m * com_m**2 + reflected
@@ -97,10 +81,10 @@ def test_rotor_on_the_wheel_spin_would_be_told_apart(seed_robot):
 
 def test_a_robot_file_without_rotor_inertia_has_no_rotor_bodies(seed_robot):
     robot = dataclasses.replace(seed_robot, motor_rotor_inertia_kg_m2=0.0)
-    p, times, pitches = _fall(robot)
+    p, times, pitches = fall(robot)
     names = [body.name for body in p.body_states()]
     assert names == ["chassis", "wheel_left", "wheel_right"], f"bodies of a robot without rotor inertia: {names}"
-    measured = fitted_growth_rate(times, pitches, low=20 * START_PITCH_RAD, high=0.02)
+    measured = fall_rate(times, pitches)
     expected = unstable_eigenvalue(robot, robot.gearbox_viscous_friction_nm_s_per_rad)
     assert abs(measured / expected - 1) < 0.01, f"fall rate {measured:.4f}/s, pendulum without rotors {expected:.4f}/s"
 
