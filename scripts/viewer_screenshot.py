@@ -32,6 +32,8 @@ import threading
 import time
 from pathlib import Path
 
+from bench.view.fields import SERIES
+
 ROOT = Path(__file__).resolve().parent.parent
 BENCH = ROOT / ".venv" / "bin" / "bench"
 DEFAULT_OUT = ROOT / "docs" / "viewer.png"
@@ -49,11 +51,11 @@ CHROMIUM_ARGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ig
 PANELS_PUT_AWAY = (("blueprint", "hidden"), ("selection", "hidden"), ("time", "collapsed"))
 
 # What a rendered ride looks like, counted over the whole screenshot: pixels within a few
-# levels of two of the plots' series colours (bench/view/fields.py's SERIES: filter estimate and
-# bias in orange, accelerometer and gyro in blue; a legend alone has a few dozen), and
-# pixels of the robot's blue-grey platform, shaded (the viewer's own greys are neutral).
-SERIES_MARKERS = {"orange series (filter estimate, bias)": (255, 140, 0),
-                  "blue series (accelerometer angle, gyro rate)": (90, 160, 255)}
+# levels of two of the plots' series colours (filter estimate and bias in orange, accelerometer
+# and gyro in blue; a legend alone has a few dozen), and pixels of the robot's blue-grey
+# platform, shaded (the viewer's own greys are neutral).
+SERIES_MARKERS = {"orange series (filter estimate, bias)": SERIES["pitch_deg/estimate"][1],
+                  "blue series (accelerometer angle, gyro rate)": SERIES["pitch_deg/accel"][1]}
 SERIES_TOLERANCE = 12
 MIN_SERIES_PIXELS = 150
 MIN_ROBOT_PIXELS = 500
