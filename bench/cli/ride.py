@@ -91,6 +91,13 @@ def _fmt(value, unit: str = "", digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}{unit}"
 
 
+def _cut(s) -> str:
+    """' (cut 5.9x)': the accelerometer's error std over the estimate's, when both are known."""
+    if not s.est_std_deg or s.accel_std_deg is None:
+        return ""
+    return f" (cut {s.accel_std_deg / s.est_std_deg:.1f}x)"
+
+
 def _print_ride(s, args: argparse.Namespace) -> None:
     outcome = "balanced" if s.balanced else f"FELL at {s.fell_at_s:.2f} s"
     print(f"{args.scenario} on {args.robot}, FILTER {s.filter}: {outcome} over {s.sim_time_s:.2f} s "
@@ -100,6 +107,8 @@ def _print_ride(s, args: argparse.Namespace) -> None:
     after = " (after the filter's first 3 s)" if s.sim_time_s > WARMUP_S else ""
     print(f"  pitch error rms: estimate {_fmt(s.est_rms_deg, ' deg')}, accelerometer {_fmt(s.accel_rms_deg, ' deg')}"
           f"{after}")
+    print(f"  pitch error std: estimate {_fmt(s.est_std_deg, ' deg', 3)}, accelerometer "
+          f"{_fmt(s.accel_std_deg, ' deg', 3)}{_cut(s)}, bound at rest {_fmt(s.est_bound_deg, ' deg', 3)}")
     if s.max_step_cycles is not None:
         print(f"  worst firmware step {s.max_step_cycles} cycles")
     _print_link(s.link or {})

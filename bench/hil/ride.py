@@ -12,7 +12,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bench.hil.runner import FAULTY_REPLY_TIMEOUT_S, LockstepRunner, Recorder, RideError, RideSummary, summarize
+from bench.hil.bound import BoundError, robot_bound
+from bench.hil.runner import (
+    FAULTY_REPLY_TIMEOUT_S,
+    LockstepRunner,
+    Recorder,
+    RideError,
+    RideSummary,
+    after_warmup,
+    summarize,
+)
 from bench.hil.scenario import Scenario, load_scenario
 from bench.link import DEFAULT_BAUD, LinkError
 from bench.link.faults import FaultyLink, LinkFaults
@@ -79,6 +88,19 @@ def _max_step_cycles(link) -> int | None:
     return None
 
 
+def ride_bound_deg(runner: LockstepRunner, scenario: Scenario) -> float | None:
+    """The estimation bound for this ride's robot, sample period, noise and mean tilt after the warm-up."""
+    log = runner.log
+    if not log.time_s:
+        return None
+    tilt = [log.pitch_rad[i] for i in after_warmup(log)]
+    try:
+        return robot_bound(runner.plant.robot, runner.period_us / 1e6, sum(tilt) / len(tilt),
+                           scenario.noise_scale).angle_std_deg
+    except BoundError:
+        return None     # e.g. a noiseless scenario: no bound to compare with
+
+
 def _record_what_is_left(mav: Mav) -> None:
     """After a RideError, take the frames already read or still coming (a reboot's STATUSTEXT)
     off the link, so that they reach the recording and the taps; a dead link is not an error."""
@@ -118,5 +140,6 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
         if recorder is not None:
             recorder.close()
     summary = summarize(runner.log, balanced=balanced, wall_time_s=wall_s, params=params,
-                        max_step_cycles=cycles, record=spec.record, link=runner.link_report())
+                        max_step_cycles=cycles, record=spec.record, link=runner.link_report(),
+                        bound_deg=ride_bound_deg(runner, scenario))
     return Ride(summary, runner, scenario)

@@ -356,6 +356,10 @@ class RideSummary:
     settle_time_s: float | None
     est_rms_deg: float | None
     accel_rms_deg: float | None
+    est_std_deg: float | None       # standard deviation of estimate - truth: the noise, offsets aside
+    accel_std_deg: float | None     # the same for the accelerometer angle
+    est_bound_deg: float | None     # the optimal 2-state filter's error std for the robot's sensor noise, held
+                                    # still (bench.hil.bound); in motion the accelerometer also sees acceleration
     steps: int
     sim_time_s: float
     wall_time_s: float
@@ -375,6 +379,15 @@ def _rms_deg(values: list[float], reference: list[float]) -> float | None:
     return math.degrees(math.sqrt(sum((v - r) ** 2 for v, r in zip(values, reference)) / len(values)))
 
 
+def _std_deg(values: list[float], reference: list[float]) -> float | None:
+    """Population standard deviation of values - reference, in deg; None for fewer than 2 steps."""
+    if len(values) < 2:
+        return None
+    errors = [v - r for v, r in zip(values, reference)]
+    mean = sum(errors) / len(errors)
+    return math.degrees(math.sqrt(sum((e - mean) ** 2 for e in errors) / len(errors)))
+
+
 def settle_time_s(log: StepLog, band_deg: float = SETTLE_BAND_DEG) -> float | None:
     """Time after which |pitch| stays within band_deg to the end; None if it never does."""
     band = math.radians(band_deg)
@@ -385,19 +398,30 @@ def settle_time_s(log: StepLog, band_deg: float = SETTLE_BAND_DEG) -> float | No
     return None if last == log.time_s[-1] else next(t for t in log.time_s if t > last)
 
 
+def after_warmup(log: StepLog) -> list[int]:
+    """The steps after the filter's first WARMUP_S (every step of a shorter ride)."""
+    return [i for i, t in enumerate(log.time_s) if t >= WARMUP_S] or list(range(len(log.time_s)))
+
+
 def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[str, float],
-              max_step_cycles: int | None, record: Path | None, link: dict | None = None) -> RideSummary:
+              max_step_cycles: int | None, record: Path | None, link: dict | None = None,
+              bound_deg: float | None = None) -> RideSummary:
     """The ride's figures: truth against the firmware's estimate and accelerometer angle."""
-    after = [i for i, t in enumerate(log.time_s) if t >= WARMUP_S] or list(range(len(log.time_s)))
+    after = after_warmup(log)
     truth = [log.pitch_rad[i] for i in after]
+    estimate = [log.estimate_rad[i] for i in after]
+    accel = [log.accel_angle_rad[i] for i in after]
     sim_time = (log.time_s[-1] + params.get("LOOP_MS", 10) / 1000) if log.time_s else 0.0
     return RideSummary(
         balanced=balanced,
         fell_at_s=None if balanced else (log.time_s[-1] if log.time_s else 0.0),
         max_abs_pitch_deg=math.degrees(max((abs(p) for p in log.pitch_rad), default=0.0)),
         settle_time_s=settle_time_s(log) if balanced else None,
-        est_rms_deg=_rms_deg([log.estimate_rad[i] for i in after], truth),
-        accel_rms_deg=_rms_deg([log.accel_angle_rad[i] for i in after], truth),
+        est_rms_deg=_rms_deg(estimate, truth),
+        accel_rms_deg=_rms_deg(accel, truth),
+        est_std_deg=_std_deg(estimate, truth),
+        accel_std_deg=_std_deg(accel, truth),
+        est_bound_deg=bound_deg,
         steps=len(log.time_s),
         sim_time_s=sim_time,
         wall_time_s=wall_time_s,

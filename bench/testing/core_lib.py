@@ -14,7 +14,9 @@ CORE_DIR = ROOT / "firmware" / "core"
 LIB_PATH = ROOT / "firmware" / "build" / "host" / "libbalance_core.so"
 
 ENKF_N_MAX = 32
-PARAM_COUNT = 17
+ENKF_NOISE_MEAN, ENKF_NOISE_PLAIN = 0, 1   # enkf_noise_t: draws re-centred per step, plain draws
+PARAM_COUNT = 18
+PARAMS_VERSION = 2   # params.h: the EEPROM image layout
 
 
 class ImuRaw(C.Structure):
@@ -44,9 +46,10 @@ class Clock64(C.Structure):
 class Enkf(C.Structure):
     _fields_ = [(n, C.c_float) for n in (
         "angle", "bias", "var_angle", "ref_a", "ref_b", "sum_u", "sum_v", "inv_n",
-        "key_dt", "key_qa", "key_qg", "inv_dt", "sd_a", "sd_e", "beta", "inv_beta", "rn_scale", "c", "g")] + [
+        "key_dt", "key_qa", "key_qg", "inv_dt", "sd_a", "sd_e", "beta", "inv_beta", "rn_scale",
+        "shift_a", "shift_b", "c", "g")] + [
         ("u", C.c_float * ENKF_N_MAX), ("v", C.c_float * ENKF_N_MAX),
-        ("rng", Rng), ("n", C.c_uint8)]
+        ("rng", Rng), ("n", C.c_uint8), ("noise", C.c_uint8)]
 
 
 class PidParams(C.Structure):
@@ -60,7 +63,7 @@ class PidState(C.Structure):
 
 class Params(C.Structure):
     _fields_ = [("kf", KalmanParams), ("pid", PidParams)] + [(n, C.c_float) for n in (
-        "loop_ms", "filter", "enkf_n", "enkf_seed", "tilt_limit_deg", "tilt_resume_deg",
+        "loop_ms", "filter", "enkf_n", "enkf_seed", "enkf_noise", "tilt_limit_deg", "tilt_resume_deg",
         "hil_timeout_ms", "telem_hz", "att_hz")]
 
 
@@ -87,7 +90,8 @@ class FilterUnion(C.Union):
 class Balance(C.Structure):
     _fields_ = [("f", FilterUnion), ("pid", PidState), ("estimate_rad", C.c_float),
                 ("bias_rad_s", C.c_float), ("var_rad2", C.c_float), ("seed", C.c_float),
-                ("filter", C.c_uint8), ("enkf_n", C.c_uint8), ("tilt_off", C.c_bool), ("settling", C.c_bool)]
+                ("filter", C.c_uint8), ("enkf_n", C.c_uint8), ("enkf_noise", C.c_uint8),
+                ("tilt_off", C.c_bool), ("settling", C.c_bool)]
 
 
 ABI = [ImuRaw, ImuSi, KalmanParams, KalmanState, Enkf, PidParams, PidState, Params,
@@ -112,7 +116,7 @@ _SIGNATURES = {
     "rng_u16": (C.c_uint16, [P(Rng)]),
     "rng_normal": (C.c_float, [P(Rng)]),
     "rng_normal_of": (C.c_float, [C.c_uint8]),
-    "enkf_init": (C.c_int, [P(Enkf), C.c_uint8, C.c_uint32]),
+    "enkf_init": (C.c_int, [P(Enkf), C.c_uint8, C.c_uint32, C.c_uint8]),
     "enkf_step": (C.c_float, [P(Enkf), P(KalmanParams), C.c_float, C.c_float, C.c_float]),
     "enkf_member_angle": (C.c_float, [P(Enkf), C.c_uint8]),
     "enkf_member_bias": (C.c_float, [P(Enkf), C.c_uint8]),

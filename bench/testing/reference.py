@@ -249,11 +249,17 @@ class Xorshift32:
 
 
 class Enkf:
-    """enkf.c in numpy float32: stochastic forecast, square-root analysis, scaled members."""
+    """enkf.c in numpy float32: stochastic forecast, square-root analysis, scaled members.
 
-    def __init__(self, n: int, seed: int, params: KalmanParams | None = None) -> None:
+    noise is ENKF_NOISE: 0 re-centres each step's draws (the mean forecast is the KF's), 1 plain draws.
+    """
+
+    def __init__(self, n: int, seed: int, params: KalmanParams | None = None, noise: int = 0) -> None:
         if not 2 <= n <= 32:
             raise ValueError(f"ENKF_N must be 2..32, got {n}")
+        if noise not in (0, 1):
+            raise ValueError(f"ENKF_NOISE must be 0 (mean-preserving) or 1 (plain), got {noise}")
+        self.noise = noise
         tables = _load_gen_tables()
         self._z = [F32(v) for v in tables.half_normal_table()]
         self._q = tables.half_normal_q()
@@ -300,6 +306,8 @@ class Enkf:
         self.sd_a, self.sd_e = sd_a, sd_e
         self.beta, self.inv_beta = sd_e / sd_a, sd_a / sd_e
         self.rn_scale = F32(self.n - 1) / (sd_a * sd_a)
+        self.shift_a = sd_a * self.inv_n
+        self.shift_b = sd_e * self.inv_n * self.inv_dt
 
     def _forecast(self) -> tuple[np.float32, np.float32]:
         alpha, beta, gamma = self.c - self.g, self.beta, self.g * self.inv_beta
@@ -318,8 +326,12 @@ class Enkf:
             uv = uv + u * v
         su = self.sum_u
         unit = F32(2.0 ** -12)
-        self.sum_u = alpha * su - beta * self.sum_v + F32(q1) * unit
-        self.sum_v = self.sum_v + gamma * su + F32(q2) * unit
+        w1, w2 = F32(q1) * unit, F32(q2) * unit
+        self.sum_u = alpha * su - beta * self.sum_v + w1
+        self.sum_v = self.sum_v + gamma * su + w2
+        if self.noise == 0:
+            self.ref_a = self.ref_a - self.shift_a * w1
+            self.ref_b = self.ref_b - self.shift_b * w2
         return uu, uv
 
     def _analyse(self, z, uu, uv) -> None:

@@ -13,7 +13,8 @@ from bench.hil.ride import RideSpec, run_ride
 from bench.hil.scenario import list_scenarios
 
 HEADER = ("| scenario | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) | accel rms (deg) "
-          "| drift (m) | real-time factor |\n|---|---|---|---:|---:|---:|---:|---:|---:|")
+          "| estimate error std (deg) | bound at rest (deg) | drift (m) | real-time factor |\n"
+          "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
 def _cell(value, digits: int = 2) -> str:
@@ -25,6 +26,7 @@ def row(name: str, summary) -> str:
     balanced = "yes" if summary.balanced else f"no, fell at {summary.fell_at_s:.2f} s"
     return (f"| {name} | {summary.filter} | {balanced} | {_cell(summary.max_abs_pitch_deg, 1)} "
             f"| {_cell(summary.settle_time_s)} | {_cell(summary.est_rms_deg)} | {_cell(summary.accel_rms_deg)} "
+            f"| {_cell(summary.est_std_deg, 3)} | {_cell(summary.est_bound_deg, 3)} "
             f"| {summary.final_x_m:+.2f} | {summary.realtime_factor:.1f} |")
 
 

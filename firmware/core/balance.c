@@ -11,9 +11,10 @@ static void filter_reset(balance_t *b, const params_t *p)
     b->filter = (uint8_t)p->filter;
     b->enkf_n = (uint8_t)p->enkf_n;
     b->seed = p->enkf_seed;
+    b->enkf_noise = (uint8_t)p->enkf_noise;
     if (b->filter == FILTER_ENKF) {
-        if (enkf_init(&b->f.enkf, b->enkf_n, (uint32_t)p->enkf_seed) != ENKF_OK)
-            b->filter = BALANCE_FILTER_INVALID; /* params_set refuses such N; a raw write did not */
+        if (enkf_init(&b->f.enkf, b->enkf_n, (uint32_t)p->enkf_seed, b->enkf_noise) != ENKF_OK)
+            b->filter = BALANCE_FILTER_INVALID; /* params_set refuses such N or noise; a raw write did not */
     } else {
         kalman_init(&b->f.kf);
     }
@@ -23,11 +24,12 @@ static void filter_reset(balance_t *b, const params_t *p)
     b->settling = true;
 }
 
-/* FILTER changed, or (for the EnKF only) ENKF_N or ENKF_SEED changed. */
+/* FILTER changed, or (for the EnKF only) ENKF_N, ENKF_SEED or ENKF_NOISE changed. */
 static bool filter_stale(const balance_t *b, const params_t *p)
 {
     if (b->filter != (uint8_t)p->filter) return true;
-    return b->filter == FILTER_ENKF && (b->enkf_n != (uint8_t)p->enkf_n || b->seed != p->enkf_seed);
+    return b->filter == FILTER_ENKF && (b->enkf_n != (uint8_t)p->enkf_n || b->seed != p->enkf_seed ||
+                                        b->enkf_noise != (uint8_t)p->enkf_noise);
 }
 
 void balance_init(balance_t *b, const params_t *p)

@@ -5,13 +5,13 @@
  * All angles are rad except the TILT_* parameters (deg, converted here).
  * Order inside one step:
  *   1. filter reset if FILTER changed since the last step, or, while FILTER is
- *      2 (EnKF), ENKF_N or ENKF_SEED changed (a running KF is not disturbed);
+ *      2 (EnKF), ENKF_N, ENKF_SEED or ENKF_NOISE changed (a running KF is not disturbed);
  *   2. scale the raw counts (imu_scale, the code the I2C path uses), accel pitch;
  *   3. dt not finite, <= 0 or > BALANCE_DT_MAX_S: motors off, BAD_DT, filter and
  *      PID untouched (the step is skipped);
  *   4. filter per FILTER: 0 accel angle alone, 1 seed KF, 2 EnKF, 3 textbook KF;
  *      a non-finite estimate resets the filter, motors off, NONFINITE; an
- *      invalid FILTER or ENKF_N (only possible by writing params_t directly)
+ *      invalid FILTER, ENKF_N or ENKF_NOISE (only possible by writing params_t directly)
  *      keeps the motors off with BAD_PARAM;
  *   5. tilt failsafe: |estimate| > TILT_LIMIT switches the motors off in this
  *      same step; they stay off (PID held in reset) until |estimate| < TILT_RESUME.
@@ -50,7 +50,7 @@ enum { FILTER_NONE = 0, FILTER_SEED = 1, FILTER_ENKF = 2, FILTER_TEXTBOOK = 3 };
 #define BALANCE_FLAG_NONFINITE     0x08u /* non-finite estimate/PID: motors off */
 #define BALANCE_FLAG_FILTER_RESET  0x10u /* filter re-initialised this step */
 #define BALANCE_FLAG_MOTORS_OFF    0x20u /* outputs forced to 0 (any reason) */
-#define BALANCE_FLAG_BAD_PARAM     0x40u /* FILTER or ENKF_N invalid (params_t written without params_set) */
+#define BALANCE_FLAG_BAD_PARAM     0x40u /* FILTER, ENKF_N or ENKF_NOISE invalid: params_t written directly */
 
 #define BALANCE_FILTER_INVALID 0xFFu /* balance_t.filter when the chosen filter could not start */
 
@@ -84,6 +84,7 @@ typedef struct {
     float seed;         /* ENKF_SEED the filter was started with */
     uint8_t filter;     /* FILTER the filter was started with */
     uint8_t enkf_n;     /* ENKF_N the filter was started with */
+    uint8_t enkf_noise; /* ENKF_NOISE the filter was started with */
     bool tilt_off;      /* tilt failsafe latched */
     bool settling;      /* since the filter's reset its estimate has not yet met the accel angle */
 } balance_t;

@@ -19,6 +19,7 @@
 #define DEFAULT_FILTER      1.0f      /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
 #define DEFAULT_ENKF_N      16.0f     /* ensemble members, 2..32 */
 #define DEFAULT_ENKF_SEED   12345.0f  /* PRNG seed, 1..16777215 (exact in a float) */
+#define DEFAULT_ENKF_NOISE  0.0f      /* 0 draws re-centred per step (mean-preserving), 1 plain draws */
 #define DEFAULT_TILT_LIMIT  45.0f     /* deg, |estimate| above this: motors off */
 #define DEFAULT_TILT_RESUME 5.0f      /* deg, |estimate| below this: motors allowed again */
 #define DEFAULT_HIL_TIMEOUT 250.0f    /* ms of firmware time without a HIL sample: motors off */

@@ -10,16 +10,19 @@ typedef struct {
     float uv; /* sum u*v */
 } enkf_sums_t;
 
-enkf_status_t enkf_init(enkf_t *e, uint8_t n, uint32_t seed)
+enkf_status_t enkf_init(enkf_t *e, uint8_t n, uint32_t seed, uint8_t noise)
 {
     uint8_t i;
     if (n < ENKF_N_MIN || n > ENKF_N_MAX) return ENKF_ERR_N;
+    if (noise >= ENKF_NOISE_KINDS) return ENKF_ERR_NOISE;
     e->n = n;
+    e->noise = noise;
     e->inv_n = 1.0f / (float)n;
     e->angle = e->bias = e->var_angle = 0.0f;
     e->ref_a = e->ref_b = e->sum_u = e->sum_v = 0.0f;
     e->key_dt = e->key_qa = e->key_qg = -1.0f; /* no valid cache yet */
     e->inv_dt = e->sd_a = e->sd_e = e->beta = e->inv_beta = e->rn_scale = 0.0f;
+    e->shift_a = e->shift_b = 0.0f;
     e->c = 1.0f; /* no pending shrink */
     e->g = 0.0f;
     for (i = 0; i < ENKF_N_MAX; i++) {
@@ -80,6 +83,8 @@ static void enkf_cache(enkf_t *e, const kalman_params_t *p, float dt)
     e->beta = sd_e / sd_a;
     e->inv_beta = sd_a / sd_e;
     e->rn_scale = (float)(e->n - 1) / (sd_a * sd_a);
+    e->shift_a = sd_a * e->inv_n;
+    e->shift_b = sd_e * e->inv_n * e->inv_dt;
 }
 
 /* Table draw for random byte b; adds its exact integer image to *sum_q. */
@@ -97,7 +102,8 @@ static inline __attribute__((always_inline)) float draw(uint8_t b, int32_t *sum_
 }
 
 /* One pass over the members: the previous step's pending shrink, the model, the noise
- * (unit draws: members are in noise-sd units) and the forecast moments. */
+ * (unit draws: members are in noise-sd units) and the forecast moments; for
+ * ENKF_NOISE_MEAN the reference then moves by minus the draws' mean. */
 static void enkf_forecast(enkf_t *e, enkf_sums_t *s)
 {
     const float alpha = e->c - e->g; /* u' = alpha u - beta v + w1 */
@@ -122,8 +128,14 @@ static void enkf_forecast(enkf_t *e, enkf_sums_t *s)
     /* The same map on the sums; the noise sums are exact integers of 2^-12. */
     {
         const float su = e->sum_u;
-        e->sum_u = alpha * su - beta * e->sum_v + ldexpf((float)q1, -RNG_Q_SHIFT);
-        e->sum_v = e->sum_v + gamma * su + ldexpf((float)q2, -RNG_Q_SHIFT);
+        const float w1 = ldexpf((float)q1, -RNG_Q_SHIFT);
+        const float w2 = ldexpf((float)q2, -RNG_Q_SHIFT);
+        e->sum_u = alpha * su - beta * e->sum_v + w1;
+        e->sum_v = e->sum_v + gamma * su + w2;
+        if (e->noise == ENKF_NOISE_MEAN) { /* member_i - mean(w) for every i, at O(1) */
+            e->ref_a -= e->shift_a * w1;
+            e->ref_b -= e->shift_b * w2;
+        }
     }
 }
 

@@ -5,8 +5,20 @@
  *
  * Forecast (stochastic, a true ensemble): every member is propagated by the
  * model and receives its own process noise,
- *   a_i += dt (rate - b_i) + sqrt(Q_angle dt) w1,   b_i += sqrt(Q_gyro dt) w2,
- * with w1, w2 from the seeded table-based N(0,1) PRNG (rng.h).
+ *   a_i += dt (rate - b_i) + sqrt(Q_angle dt) w1_i,   b_i += sqrt(Q_gyro dt) w2_i,
+ * with w1, w2 from the seeded table-based N(0,1) PRNG (rng.h).  The draws come
+ * in one of two kinds (enkf_noise_t):
+ *   ENKF_NOISE_MEAN (default): each step's draws are re-centred to zero mean
+ *     per state (w_i - mean_j w_j; Evensen 2004's improved sampling).  The
+ *     ensemble spread still gets the process noise, but the ensemble MEAN is
+ *     propagated exactly as the Kalman filter's: without this, the mean itself
+ *     takes a random kick of variance Q dt / N every step, and with tuning Q
+ *     far above the true process noise that kick is most of the estimate's error;
+ *   ENKF_NOISE_PLAIN: independent draws as they come (the textbook stochastic
+ *     forecast), kept to measure the difference.
+ * The re-centring costs O(1) per step: the forecast already sums the draws
+ * exactly (below), so subtracting their mean from every member is the same as
+ * moving the reference point by -sd * sum / N.
  * Analysis (deterministic square root, EnSRF for one scalar observation,
  * Whitaker & Hamill 2002): from the ensemble sample covariances Paa, Pba
  * (divisor N-1), S = Paa + R, K = [Paa, Pba] / S:
@@ -29,7 +41,7 @@
  *   - the analysis's shrink (a *= c, e += g a) is not applied in a pass of
  *     its own.  It is kept pending in (c, g) and folded into the next step's
  *     forecast pass: u' = (c - g) u - beta v + w1, v' = v + (g / beta) u + w2;
- *   - the deviations are not re-centred.  The sums sum_u, sum_v are carried
+ *   - the deviations themselves are never re-centred.  The sums sum_u, sum_v are carried
  *     through the same linear maps, with the injected noise summed exactly in
  *     integers (every table entry is a multiple of 2^-12), so no per-member
  *     adds are spent on means.  Mean = ref + sd * sum / N, equal to the member
@@ -57,8 +69,15 @@
 
 typedef enum {
     ENKF_OK = 0,
-    ENKF_ERR_N = 1 /* member count outside ENKF_N_MIN..ENKF_N_MAX */
+    ENKF_ERR_N = 1,    /* member count outside ENKF_N_MIN..ENKF_N_MAX */
+    ENKF_ERR_NOISE = 2 /* noise kind not an enkf_noise_t */
 } enkf_status_t;
+
+typedef enum {
+    ENKF_NOISE_MEAN = 0,  /* draws re-centred per step: the mean forecast is the KF's */
+    ENKF_NOISE_PLAIN = 1, /* independent draws: the mean random-walks with Q dt / N */
+    ENKF_NOISE_KINDS
+} enkf_noise_t;
 
 typedef struct {
     float angle;                  /* rad, ensemble mean angle (the estimate) */
@@ -75,15 +94,18 @@ typedef struct {
     float sd_e;                   /* rad, dt sqrt(Q_gyro dt): unit of v (dt-scaled bias) */
     float beta, inv_beta;         /* sd_e / sd_a and its inverse */
     float rn_scale;               /* 1/rad^2, (N-1) / sd_a^2: R in the analysis's scaled units */
+    float shift_a;                /* rad, sd_a / N: reference shift per unit of summed angle draws */
+    float shift_b;                /* rad/s, sd_e / (N dt): the same for the bias draws */
     float c, g;                   /* pending shrink: a *= c, e += g a (true units) */
     float u[ENKF_N_MAX];          /* member angle deviations, units of sd_a (pre-shrink) */
     float v[ENKF_N_MAX];          /* member dt*bias deviations, units of sd_e (pre-shrink) */
     rng_t rng;                    /* member noise source */
     uint8_t n;                    /* members in use */
+    uint8_t noise;                /* enkf_noise_t */
 } enkf_t;
 
-/* Reset to N identical members at zero angle (rad) and bias (rad/s), seed the PRNG. */
-enkf_status_t enkf_init(enkf_t *e, uint8_t n, uint32_t seed);
+/* Reset to N identical members at zero angle (rad) and bias (rad/s), seed the PRNG, choose the noise kind. */
+enkf_status_t enkf_init(enkf_t *e, uint8_t n, uint32_t seed, uint8_t noise);
 
 /* One forecast + analysis with accel angle (rad), gyro rate (rad/s), dt (s); returns mean angle (rad). */
 float enkf_step(enkf_t *e, const kalman_params_t *p, float angle_rad, float rate_rad_s, float dt_s);

@@ -33,6 +33,7 @@ static const params_entry_t params_table[PARAM_COUNT] FLASH_TABLE = {
     ROW("FILTER", "", UINT8, filter, DEFAULT_FILTER, 0.0f, 3.0f),
     ROW("ENKF_N", "", UINT8, enkf_n, DEFAULT_ENKF_N, 2.0f, 32.0f),
     ROW("ENKF_SEED", "", INT32, enkf_seed, DEFAULT_ENKF_SEED, 1.0f, 16777215.0f),
+    ROW("ENKF_NOISE", "", UINT8, enkf_noise, DEFAULT_ENKF_NOISE, 0.0f, 1.0f),
     ROW("TILT_LIMIT", "deg", REAL32, tilt_limit_deg, DEFAULT_TILT_LIMIT, 5.0f, 90.0f),
     ROW("TILT_RESUME", "deg", REAL32, tilt_resume_deg, DEFAULT_TILT_RESUME, 0.5f, 45.0f),
     ROW("HIL_TIMEOUT", "ms", UINT16, hil_timeout_ms, DEFAULT_HIL_TIMEOUT, 20.0f, 60000.0f),

@@ -24,7 +24,7 @@
 
 #define PARAMS_NAME_LEN  16 /* MAVLink param_id length, no NUL when full */
 #define PARAMS_UNITS_LEN 12 /* units string incl. NUL */
-#define PARAMS_VERSION   1
+#define PARAMS_VERSION   2
 #define PARAMS_MAGIC0    0x42 /* 'B' */
 #define PARAMS_MAGIC1    0x42 /* 'B' */
 
@@ -48,6 +48,7 @@ enum {
     PARAM_FILTER,
     PARAM_ENKF_N,
     PARAM_ENKF_SEED,
+    PARAM_ENKF_NOISE,
     PARAM_TILT_LIMIT,
     PARAM_TILT_RESUME,
     PARAM_HIL_TIMEOUT,
@@ -82,6 +83,7 @@ typedef struct {
     float filter;          /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
     float enkf_n;          /* EnKF members, 2..32 */
     float enkf_seed;       /* EnKF PRNG seed */
+    float enkf_noise;      /* EnKF forecast draws: 0 mean-preserving, 1 plain */
     float tilt_limit_deg;  /* deg, failsafe threshold */
     float tilt_resume_deg; /* deg, upright-again threshold */
     float hil_timeout_ms;  /* ms of firmware time without a HIL sample */

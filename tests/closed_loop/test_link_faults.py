@@ -10,6 +10,7 @@ from bench.mavlink.frames import message_id
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader
 from bench.target import open_target
+from bench.testing.core_lib import PARAM_COUNT
 
 RIDE_S = 1.0
 
@@ -88,10 +89,14 @@ def test_a_stall_past_the_hil_timeout_trips_the_failsafe_and_is_reported(hil):
     faulty = hil("stand", duration_s=1.0, link_faults=LinkFaults(stall_at_write=40, stall_s=1.2))
     failsafes = faulty.summary.link["failsafes"]
     texts = [m.text for m in faulty.runner.telemetry if m.get_type() == "STATUSTEXT"]
-    assert failsafes and failsafes[0]["step"] == 39, f"the stall at the 40th sample was not reported: {failsafes}"
+    # the 40th write is sample 39, or earlier by the resends a loaded machine may have sent before it
+    earliest = 39 - faulty.summary.link["resends"]
+    assert failsafes and earliest <= failsafes[0]["step"] <= 39, (
+        f"the stall at the 40th write was not reported at its step: {failsafes}, {earliest} earliest")
+    stalled = failsafes[0]["step"]
     assert any("HIL timeout" in t for t in texts), f"the firmware did not say why: {texts}"
     log = faulty.runner.log
-    assert log.pwm_left[39] == 0 and log.pwm_right[39] == 0, "the motors ran in the failsafe step"
+    assert log.pwm_left[stalled] == 0 and log.pwm_right[stalled] == 0, "the motors ran in the failsafe step"
 
 
 @pytest.mark.sim
@@ -109,4 +114,4 @@ def test_the_boot_handshake_survives_a_damaged_link(firmware):
     print(f"\nboot through 1 % flips: {damaged} bytes flipped, {mav.bad_frames} bad frames, "
           f"{asked_again} parameters asked for again, {len(sent)} frames sent")
     assert damaged > 0 and asked_again > 0, "no parameter was lost: the test does not show the recovery"
-    assert len(params) == 17 and params["PID_P"] == 1000.0, f"boot on a damaged link gave {params}"
+    assert len(params) == PARAM_COUNT and params["PID_P"] == 1000.0, f"boot on a damaged link gave {params}"

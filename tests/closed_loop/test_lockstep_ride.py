@@ -16,6 +16,7 @@ from bench.hil.runner import LockstepRunner, RideError
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader
 from bench.sim import SimHarness, SimLink
+from bench.testing.core_lib import PARAM_COUNT
 
 REPO = Path(__file__).resolve().parents[2]
 BENCH = [sys.executable, "-m", "bench.cli"]
@@ -58,7 +59,7 @@ def test_recording_holds_inputs_outputs_and_truth_for_every_step(hil, monkeypatc
     for kind in ("PLANT_TRUTH", "BALANCE_HIL_IMU", "BALANCE_ACTUATOR", "BALANCE_STATE"):
         assert counts.get(kind) == steps, f"{counts.get(kind)} {kind} for {steps} steps in {ride.summary.record}"
     assert truth_sources == {(255, 200)}, f"PLANT_TRUTH not from the bench's own id: {truth_sources}"
-    assert counts.get("PARAM_VALUE", 0) >= 17, f"the parameters are not in the recording: {counts}"
+    assert counts.get("PARAM_VALUE", 0) >= PARAM_COUNT, f"the parameters are not in the recording: {counts}"
 
 
 def test_recording_stamps_are_simulated_time(hil):
@@ -160,6 +161,7 @@ def test_bench_ride_json_is_one_object_with_the_summary(firmware, tmp_path):
     assert proc.returncode == 0, f"bench ride failed: {proc.stderr}"
     summary = json.loads(proc.stdout)
     for key in ("balanced", "fell_at_s", "max_abs_pitch_deg", "settle_time_s", "est_rms_deg", "accel_rms_deg",
+                "est_std_deg", "accel_std_deg", "est_bound_deg",
                 "steps", "sim_time_s", "wall_time_s", "realtime_factor", "max_step_cycles", "filter", "params",
                 "record"):
         assert key in summary, f"bench ride --json lacks {key}"

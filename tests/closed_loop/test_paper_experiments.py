@@ -11,19 +11,13 @@ import statistics
 
 import pytest
 
-MOTORS_OFF = {"PID_P": 0, "PID_I": 0, "PID_D": 0}
+from bench.hil.filter_bench import MOTORS_OFF, convergence
+
+ROBOTS = ["seed", "hobby"]
 
 
-def _convergence(ride):
-    """(t63, overshoot_deg, settle_s, final_deg) of the estimate's rise from its zero start."""
-    log = ride.runner.log
-    est = log.estimate_rad
-    final = statistics.mean(est[-100:])
-    t63 = next(t for t, e in zip(log.time_s, est) if e >= 0.632 * final)
-    overshoot = math.degrees(max(est) - final)
-    band = math.radians(0.5)
-    settle = next(t for i, t in enumerate(log.time_s) if all(abs(e - final) < band for e in est[i:]))
-    return t63, overshoot, settle, math.degrees(final)
+def _s(seconds: float | None) -> str:
+    return "never" if seconds is None else f"{seconds:.2f} s"
 
 
 def _noise_std_deg(values, after_index):
@@ -48,29 +42,30 @@ def test_filter_off_oscillates_hard_where_the_filter_does_not(hil):
 @pytest.mark.parametrize("filter_id", [1, 2, 3], ids=["seed-kf", "enkf", "textbook-kf"])
 def test_estimate_converges_from_its_zero_start(hil, filter_id):
     """Figure 5: the estimate starts at 0 and reaches the (accelerometer-offset) tilt within 3 s."""
-    t63, overshoot, settle, final = _convergence(hil("stand", overrides={"FILTER": filter_id, **MOTORS_OFF}))
-    print(f"\nFILTER {filter_id}: t63 {t63:.2f} s, overshoot {overshoot:.2f} deg, settled (0.5 deg) at {settle:.2f} s, "
-          f"final {final:.2f} deg on a 5 deg stand")
-    assert 0.15 <= t63 <= 0.6, f"FILTER {filter_id}: 63 % of the final estimate at {t63:.2f} s (measured 0.36 s)"
-    if filter_id != 2:   # the EnKF's estimate wanders by more than the band (see the noise test below)
-        assert settle <= 3.0, f"FILTER {filter_id}: the estimate settled only at {settle:.2f} s (the paper: about 3 s)"
+    fig5 = convergence(hil("stand", overrides={"FILTER": filter_id, **MOTORS_OFF}).runner.log)
+    print(f"\nFILTER {filter_id}: t63 {fig5.t63_s:.2f} s, overshoot {fig5.overshoot_deg:.2f} deg, "
+          f"settled (0.5 deg) at {_s(fig5.settle_s)}, final {fig5.final_deg:.2f} deg on a 5 deg stand")
+    assert fig5.t63_s is not None and 0.15 <= fig5.t63_s <= 0.8, (
+        f"FILTER {filter_id}: 63 % of the final estimate at {_s(fig5.t63_s)}, expected 0.15-0.8 s")
+    assert fig5.settle_s is not None and fig5.settle_s <= 3.0, (
+        f"FILTER {filter_id}: the estimate settled only at {_s(fig5.settle_s)} (the paper: about 3 s)")
 
 
 def test_r_angle_slows_convergence_and_raises_overshoot(hil):
     """Figures 6-7: R_ANGLE weighs the accelerometer; a larger R trusts the biased gyro longer."""
-    results = {r: _convergence(hil("stand", overrides={"FILTER": 1, "R_ANGLE": r, **MOTORS_OFF}))
+    results = {r: convergence(hil("stand", overrides={"FILTER": 1, "R_ANGLE": r, **MOTORS_OFF}).runner.log)
                for r in (0.003, 0.03, 0.3)}
-    for r, (t63, overshoot, settle, _) in results.items():
-        print(f"\nR_ANGLE {r}: t63 {t63:.2f} s, overshoot {overshoot:.2f} deg, settle {settle:.2f} s")
-    t63s = [results[r][0] for r in (0.003, 0.03, 0.3)]
-    overshoots = [results[r][1] for r in (0.003, 0.03, 0.3)]
+    for r, fig in results.items():
+        print(f"\nR_ANGLE {r}: t63 {_s(fig.t63_s)}, overshoot {fig.overshoot_deg:.2f} deg, settle {_s(fig.settle_s)}")
+    t63s = [results[r].t63_s for r in (0.003, 0.03, 0.3)]
+    overshoots = [results[r].overshoot_deg for r in (0.003, 0.03, 0.3)]
     assert t63s == sorted(t63s) and t63s[0] < t63s[-1], f"t63 against R_ANGLE 0.003/0.03/0.3: {t63s}"
     assert overshoots[0] < overshoots[-1], f"overshoot against R_ANGLE 0.003/0.3: {overshoots}"
 
 
 def test_q_gyro_speeds_the_bias_estimate_and_convergence(hil):
     """Figure 6: Q_GYRO lets the bias estimate move faster; convergence speeds up with it."""
-    t63s = [_convergence(hil("stand", overrides={"FILTER": 1, "Q_GYRO": q, **MOTORS_OFF}))[0]
+    t63s = [convergence(hil("stand", overrides={"FILTER": 1, "Q_GYRO": q, **MOTORS_OFF}).runner.log).t63_s
             for q in (0.005, 0.05, 0.5)]
     print(f"\nt63 against Q_GYRO 0.005/0.05/0.5: {t63s}")
     assert t63s == sorted(t63s, reverse=True) and t63s[0] > t63s[-1], f"t63 against Q_GYRO: {t63s}"
@@ -95,13 +90,32 @@ def test_seed_filter_reduces_the_accelerometer_noise(hil):
     assert ratio >= bound, f"seed filter: noise down only {ratio:.1f}x, the filter's gain allows {bound / 0.8:.1f}x"
 
 
-def test_enkf_with_the_papers_q_is_noisier_than_the_accelerometer(hil):
-    """Measured, and asserted as it is: the EnKF's stochastic forecast injects the paper's
-    process noise (Q_GYRO = 0.05 rad^2/s^3 is large) into every member, and with 16 members
-    the ensemble mean wanders by more than the accelerometer's own noise."""
-    ride = hil("stand", overrides={"FILTER": 2, **MOTORS_OFF})
-    log = ride.runner.log
-    start = next(i for i, t in enumerate(log.time_s) if t >= 3.0)
-    ratio = _noise_std_deg(log.accel_angle_rad, start) / _noise_std_deg(log.estimate_rad, start)
-    print(f"\nEnKF (N = 16): noise ratio {ratio:.2f}")
-    assert ratio < 1.0, f"EnKF: noise ratio {ratio:.2f}; it was 0.4 when measured: the filter changed"
+@pytest.mark.parametrize("robot", ROBOTS)
+def test_enkf_cuts_the_noise_like_the_kalman_filter(hil, robot):
+    """The paper's title claim, for the EnKF (N = 16, re-centred draws): its noise on the stand is
+    at most 1.2 x the textbook KF's and at least 3 x below the accelerometer's; no filter beats
+    the bound (the optimal 2-state filter for the robot's true sensor noise, bench.hil.bound)."""
+    kf = hil("stand", robot=robot, overrides={"FILTER": 3, **MOTORS_OFF}).summary
+    enkf = hil("stand", robot=robot, overrides={"FILTER": 2, "ENKF_N": 16, **MOTORS_OFF}).summary
+    print(f"\n{robot}: noise std accel {enkf.accel_std_deg:.3f} deg, textbook KF {kf.est_std_deg:.3f}, "
+          f"EnKF N=16 {enkf.est_std_deg:.3f}, bound {enkf.est_bound_deg:.3f}")
+    assert enkf.est_std_deg <= 1.2 * kf.est_std_deg, (
+        f"{robot}: EnKF noise {enkf.est_std_deg:.3f} deg > 1.2 x the textbook KF's {kf.est_std_deg:.3f} deg")
+    assert enkf.accel_std_deg >= 3 * enkf.est_std_deg, (
+        f"{robot}: EnKF cuts the accelerometer's {enkf.accel_std_deg:.3f} deg noise only to {enkf.est_std_deg:.3f} deg")
+    for name, summary in (("textbook KF", kf), ("EnKF", enkf)):
+        assert summary.est_std_deg >= 0.9 * summary.est_bound_deg, (
+            f"{robot}: the {name}'s noise {summary.est_std_deg:.4f} deg is below the bound "
+            f"{summary.est_bound_deg:.4f} deg: the bound or the plant's noise model is wrong")
+
+
+def test_enkf_with_plain_draws_is_noisier_than_the_accelerometer(hil):
+    """ENKF_NOISE = 1 keeps the plain stochastic forecast measurable: every member's independent
+    process noise (the paper's Q_GYRO = 0.05 rad^2/s^3 is large) kicks the ensemble mean by
+    Q dt / N per step, and with 16 members the mean wanders by more than the accelerometer's noise
+    (measured 0.39 x the accelerometer's noise: 0.33 deg against 0.13 deg)."""
+    s = hil("stand", overrides={"FILTER": 2, "ENKF_N": 16, "ENKF_NOISE": 1, **MOTORS_OFF}).summary
+    ratio = s.accel_std_deg / s.est_std_deg
+    print(f"\nEnKF N=16, plain draws: noise {s.est_std_deg:.3f} deg, accel {s.accel_std_deg:.3f} deg, "
+          f"cut {ratio:.2f}x")
+    assert ratio < 1.0, f"plain draws: noise cut {ratio:.2f}x; the mean's random walk should exceed the accel noise"

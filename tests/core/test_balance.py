@@ -78,7 +78,7 @@ def test_filter2_and_3_use_their_filter(core, defaults, filt, step):
     bot = Bot(core, defaults, FILTER=filt)
     if filt == 2:
         ref = Enkf()
-        core.enkf_init(C.byref(ref), 16, int(defaults.enkf_seed))
+        core.enkf_init(C.byref(ref), 16, int(defaults.enkf_seed), int(defaults.enkf_noise))
     else:
         ref = KalmanState()
         core.kalman_init(C.byref(ref))
@@ -162,7 +162,7 @@ def test_saturation_flag(core, defaults):
     assert not small.flags & SATURATED and 0 < small.pwm_left < 255, "1 deg must not saturate"
 
 
-@pytest.mark.parametrize("name,value", [("FILTER", 3), ("ENKF_N", 8), ("ENKF_SEED", 99)])
+@pytest.mark.parametrize("name,value", [("FILTER", 3), ("ENKF_N", 8), ("ENKF_SEED", 99), ("ENKF_NOISE", 1)])
 def test_filter_reset_on_change(core, defaults, name, value):
     bot = Bot(core, defaults, FILTER=2)
     for _ in range(50):
@@ -173,11 +173,12 @@ def test_filter_reset_on_change(core, defaults, name, value):
     assert out.flags & RESET, f"changing {name} must reset the filter"
     if bot.p.filter == 2:
         assert bot.b.f.enkf.n == int(bot.p.enkf_n), "EnKF not rebuilt with the new ENKF_N"
+        assert bot.b.f.enkf.noise == int(bot.p.enkf_noise), "EnKF not rebuilt with the new ENKF_NOISE"
     assert abs(out.telem.estimate_rad) < 0.01, "after a reset the estimate restarts from zero"
     assert not bot.step(raw_for(0.05)).flags & RESET, "reset only once per change"
 
 
-@pytest.mark.parametrize("name,value", [("ENKF_N", 8), ("ENKF_SEED", 99), ("Q_ANGLE", 0.002)])
+@pytest.mark.parametrize("name,value", [("ENKF_N", 8), ("ENKF_SEED", 99), ("ENKF_NOISE", 1), ("Q_ANGLE", 0.002)])
 def test_running_kalman_not_reset_by_other_parameters(core, defaults, name, value):
     bot = Bot(core, defaults, FILTER=1)
     for _ in range(50):
@@ -220,7 +221,7 @@ def test_init_releases_failsafe_and_starts_at_zero(core, defaults):
     assert not bot.b.tilt_off and bot.b.f.kf.angle == 0.0 and bot.b.f.kf.p00 == 0.0
 
 
-@pytest.mark.parametrize("field,value", [("filter", 7.0), ("enkf_n", 40.0)])
+@pytest.mark.parametrize("field,value", [("filter", 7.0), ("enkf_n", 40.0), ("enkf_noise", 2.0)])
 def test_invalid_filter_params_written_directly_stop_motors(core, defaults, field, value):
     """params_set refuses these; a direct write into params_t must still not run a broken filter."""
     bot = Bot(core, defaults, FILTER=2)

@@ -7,7 +7,7 @@ import struct
 
 import pytest
 
-from bench.testing.core_lib import PARAM_COUNT, Params, ParamsInfo
+from bench.testing.core_lib import PARAM_COUNT, PARAMS_VERSION, Params, ParamsInfo
 
 OK, UNKNOWN, NONFINITE, RANGE, NOT_INTEGER, CONFLICT, BUFFER = range(7)
 BLANK, MAGIC, VERSION, CRC, INVALID = range(7, 12)
@@ -17,7 +17,7 @@ REAL32, UINT8, UINT16, INT32 = 9, 1, 3, 6
 PAPER = {"Q_ANGLE": 0.001, "Q_GYRO": 0.05, "R_ANGLE": 0.03, "PID_P": 1790.005, "PID_I": 0.129,
          "PID_D": 96.881, "PID_K": 1.5, "PID_GUARD": 10, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16,
          "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
-REQUIRED = set(PAPER) | {"ENKF_SEED", "TILT_RESUME", "TELEM_HZ", "ATT_HZ"}
+REQUIRED = set(PAPER) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ"}
 
 
 def info(core, i: int) -> ParamsInfo:
@@ -53,11 +53,13 @@ def test_table_rows_are_consistent(core):
 
 def test_integer_parameters_have_integer_types(core):
     t = table(core)
-    for name in ("LOOP_MS", "FILTER", "ENKF_N", "ENKF_SEED", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"):
+    for name in ("LOOP_MS", "FILTER", "ENKF_N", "ENKF_SEED", "ENKF_NOISE", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"):
         assert t[name].type != REAL32, f"{name} should have an integer MAVLink type"
     for name in ("Q_ANGLE", "PID_P", "TILT_LIMIT"):
         assert t[name].type == REAL32, f"{name} should be REAL32"
     assert (t["ENKF_N"].min, t["ENKF_N"].max) == (2, 32), "ENKF_N range must be 2..32"
+    assert (t["ENKF_NOISE"].min, t["ENKF_NOISE"].default, t["ENKF_NOISE"].max) == (0, 0, 1), (
+        "ENKF_NOISE: 0 mean-preserving draws (the default) or 1 plain draws")
 
 
 def test_defaults_fill_the_struct(core, defaults):
@@ -146,7 +148,7 @@ def test_image_round_trip(core, defaults):
 
 def test_image_layout(core, defaults):
     img = encode(core, defaults)
-    assert img[:4] == bytes([0x42, 0x42, 1, PARAM_COUNT]), f"header {img[:4].hex()}"
+    assert img[:4] == bytes([0x42, 0x42, PARAMS_VERSION, PARAM_COUNT]), f"header {img[:4].hex()}"
     assert struct.unpack_from("<f", img, 4)[0] == pytest.approx(0.001), "first value is Q_ANGLE"
     crc = core.params_crc16(bytes(img[:-2]), IMAGE_SIZE - 2)
     assert img[-2:] == crc.to_bytes(2, "little")
@@ -175,7 +177,7 @@ def test_flipped_byte_restores_defaults(core, defaults, pos):
 
 def test_wrong_version_restores_defaults(core, defaults):
     img = encode(core, non_default(core))
-    img[2] = 2
+    img[2] = PARAMS_VERSION - 1   # an older image
     img[-2:] = core.params_crc16(bytes(img[:-2]), IMAGE_SIZE - 2).to_bytes(2, "little")
     st, p = decode(core, img)
     assert st == VERSION and bytes(p) == bytes(defaults)

@@ -23,7 +23,7 @@ STEPS = 200
 
 # Worst busy cycles per step measured with this firmware (the budget table in docs/performance.md),
 # plus 3 %: a regression guard that fails when a change makes a step more expensive.
-MEASURED_CEILING = {"none": 17_250, "seed-kf": 22_400, "textbook-kf": 22_500, "enkf16": 55_900}
+MEASURED_CEILING = {"none": 17_250, "seed-kf": 22_400, "textbook-kf": 22_500, "enkf16": 56_900}
 CASES = [
     ("none", {"FILTER": 0}, SEED_KF_BUDGET),
     ("seed-kf", {"FILTER": 1}, SEED_KF_BUDGET),

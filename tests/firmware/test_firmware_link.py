@@ -57,7 +57,7 @@ def test_burst_over_4kb_arrives_complete(mav: Mav):
     # until 1 s passes without a PARAM_VALUE: a HEARTBEAT comes every second, so waiting for
     # 1 s of silence could last forever
     frames, last_value_at = [], time.monotonic()
-    give_up_at = last_value_at + 30.0     # 7 lists of 17 parameters take well under a second
+    give_up_at = last_value_at + 30.0     # 7 lists of 18 parameters take well under a second
     while time.monotonic() - last_value_at < 1.0:
         assert time.monotonic() < give_up_at, "PARAM_VALUEs still coming 30 s after 7 PARAM_REQUEST_LISTs"
         msg = mav.recv(timeout_s=0.1)

@@ -19,6 +19,7 @@ import pytest
 
 from bench.mavlink.mav import Mav
 from bench.sim import SimHarness, SimLink
+from bench.testing.core_lib import PARAMS_VERSION
 
 CPU_HZ = 16_000_000
 BYTE_CYCLES = 176                 # simavr's byte time at 1,000,000 baud (11 bits of 16 cycles)
@@ -356,6 +357,7 @@ PARAM_LIMITS = {   # (min, max, integer) of params.c's table
     "PID_P": (0.0, 100000.0, False), "PID_I": (0.0, 100000.0, False), "PID_D": (0.0, 100000.0, False),
     "PID_K": (0.0, 100.0, False), "PID_GUARD": (0.0, 1000.0, False), "LOOP_MS": (1.0, 100.0, True),
     "FILTER": (0.0, 3.0, True), "ENKF_N": (2.0, 32.0, True), "ENKF_SEED": (1.0, 16777215.0, True),
+    "ENKF_NOISE": (0.0, 1.0, True),
     "TILT_LIMIT": (5.0, 90.0, False), "TILT_RESUME": (0.5, 45.0, False), "HIL_TIMEOUT": (20.0, 60000.0, True),
     "TELEM_HZ": (0.0, 100.0, True), "ATT_HZ": (0.0, 50.0, True),
 }
@@ -418,7 +420,7 @@ def crc16_ccitt_false(data: bytes) -> int:
     return crc
 
 
-def eeprom_image(values: list[float], version: int = 1) -> bytes:
+def eeprom_image(values: list[float], version: int = PARAMS_VERSION) -> bytes:
     """params.h's image ('BB', version, count, float32 values, CRC), padded as an erased EEPROM."""
     body = b"BB" + bytes([version, len(values)]) + struct.pack(f"<{len(values)}f", *values)
     return body + crc16_ccitt_false(body).to_bytes(2, "little") + b"\xff" * (EEPROM_BYTES - len(body) - 2)
@@ -444,8 +446,8 @@ def _damaged(defaults: dict[str, float], damage: str, rng: random.Random) -> byt
     if damage == "tilt_conflict_good_crc":
         values[order.index("TILT_RESUME")] = values[order.index("TILT_LIMIT")]
         return eeprom_image(values)
-    if damage == "version_2_good_crc":
-        return eeprom_image(values, version=2)
+    if damage == "newer_version_good_crc":
+        return eeprom_image(values, version=PARAMS_VERSION + 1)
     image = bytearray(eeprom_image(values))
     where = {"magic": 0, "count": 3, "value_byte": rng.randint(4, IMAGE_BYTES - 3), "crc_byte": IMAGE_BYTES - 1}
     if damage == "zeros":
@@ -457,7 +459,7 @@ def _damaged(defaults: dict[str, float], damage: str, rng: random.Random) -> byt
 
 EEPROM_CASES = [("good", None), ("magic", "bad magic"), ("count", "wrong version"), ("value_byte", "bad CRC"),
                 ("crc_byte", "bad CRC"), ("zeros", "bad magic"), ("nan_good_crc", "bad value"),
-                ("tilt_conflict_good_crc", "bad value"), ("version_2_good_crc", "wrong version")]
+                ("tilt_conflict_good_crc", "bad value"), ("newer_version_good_crc", "wrong version")]
 
 
 @pytest.mark.parametrize("damage,reason", EEPROM_CASES)

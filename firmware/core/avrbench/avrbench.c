@@ -123,7 +123,7 @@ static void bench_enkf(const char *name, uint8_t n)
 {
     uint32_t worst = 0, last = 0;
     uint16_t k;
-    enkf_init(&enkf, n, 12345u);
+    enkf_init(&enkf, n, 12345u, ENKF_NOISE_MEAN);
     for (k = 0; k < 20; k++) {
         uint32_t c;
         const float z = sig(k, 0.05f), r = sig(k + 7u, 0.2f);
