@@ -94,6 +94,8 @@
       <field type="uint16_t" name="stack_free" units="bytes">Smallest unused stack seen since boot (painted-stack high-water mark).</field>
       <field type="uint16_t" name="flags" enum="BALANCE_STATUS_FLAGS" display="bitmask">Status of the step.</field>
       <field type="uint8_t" name="filter" enum="BALANCE_FILTER">Active filter.</field>
+      <extensions/>
+      <field type="float" name="setpoint" units="rad">The PID's target pitch this step: the speed hold's lean (0 with TRIM_RATE = 0, the paper's controller).</field>
     </message>
     <message id="53103" name="PLANT_TRUTH">
       <description>Bench only, written into recordings and never sent to the firmware: the plant's true state after one control step.</description>

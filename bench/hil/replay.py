@@ -28,6 +28,8 @@ STATE_FIELDS = ("estimate", "bias", "uncertainty", "accel_angle", "gyro_rate", "
 ACTUATOR_FIELDS = ("pwm_left", "pwm_right", "flags")
 NOMINAL_DT_BAND = 0.05      # the firmware's normal mode uses LOOP_MS as dt within 5 % of it
 REPLY_TIMEOUT_S = 2.0
+MAV_CMD_DO_SET_MODE = 176   # MAVLink common
+MAV_MODE_FLAG_HIL = 32      # MAV_MODE_FLAG_HIL_ENABLED
 
 
 def json_number(value: float) -> float | str:
@@ -95,14 +97,25 @@ def _sample_of(msg) -> tuple[int, tuple[int, int, int], tuple[int, int, int]]:
     return msg.time_usec, (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)
 
 
+def _enters_hil(msg) -> bool:
+    """A bench's MAV_CMD_DO_SET_MODE with the HIL flag: a ride (re)starts after it."""
+    return msg.command == MAV_CMD_DO_SET_MODE and math.isfinite(msg.param1) and int(msg.param1) & MAV_MODE_FLAG_HIL != 0
+
+
 def read_recording(path: Path) -> Recording:
-    """Samples, answers and parameters of a bench or robot recording; ReplayError if none."""
+    """Samples, answers and parameters of a bench or robot recording; ReplayError if none.
+
+    The samples are the ride's: those after the last entry into HIL mode, so that a
+    calibration on the stand before the ride (its result is in the parameters) is not
+    replayed as part of it."""
     reader = TlogReader(path)
     hil, raw, states, actuators, params = [], [], {}, {}, {}
     for record in reader:
         msg = record.msg
         kind = msg.get_type()
-        if kind == "BALANCE_HIL_IMU":
+        if kind == "COMMAND_LONG" and _enters_hil(msg):
+            hil = []
+        elif kind == "BALANCE_HIL_IMU":
             hil.append(Sample(*_sample_of(msg)))
         elif kind == "RAW_IMU" and msg.get_srcSystem() == FIRMWARE_SYSTEM_ID:
             raw.append(Sample(*_sample_of(msg)))

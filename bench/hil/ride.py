@@ -82,6 +82,16 @@ def plant_for(spec: RideSpec, scenario: Scenario):
     return model
 
 
+def stand_plant_for(spec: RideSpec, scenario: Scenario):
+    """The robot held on the stand at the scenario's calibration angle, with the ride's IMU (same seed)."""
+    import plant
+
+    model = plant.Plant(plant.load_robot(spec.robot), spec.seed, contact="stand",
+                        imu_noise_scale=scenario.noise_scale)
+    model.reset(plant.InitialState(pitch_rad=math.radians(scenario.calibrate.stand_deg)))
+    return model
+
+
 def _max_step_cycles(link) -> int | None:
     if isinstance(link, SimLink):
         return link.harness.stats().get("max_step_busy_cycles")
@@ -124,6 +134,11 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
             runner = LockstepRunner(Mav(link), model, recorder=recorder, taps=spec.taps)
             try:
                 params = runner.boot({**scenario.params, **spec.overrides})
+                if scenario.calibrate is not None:
+                    cal = scenario.calibrate
+                    runner.calibrate(stand_plant_for(spec, scenario), gyro=cal.gyro, level=cal.level,
+                                     hold_s=cal.hold_s)
+                    params = runner.mav.read_params(keep_others=runner.telemetry)
                 if isinstance(link, FaultyLink):
                     link.arm()
                     runner.reply_timeout_s = FAULTY_REPLY_TIMEOUT_S

@@ -195,6 +195,7 @@ class LockstepRunner:
         self.reply_timeout_s = reply_timeout_s
         self.params: dict[str, float] = {}
         self.period_us = 10_000
+        self.time_offset_us = 0         # the ride's first sample time (after a calibration phase)
         self.log = StepLog()
         self.telemetry: list = []       # every received frame that is not a step's reply
         self._latencies_s: deque[float] = deque(maxlen=50)   # of recent first replies
@@ -221,7 +222,7 @@ class LockstepRunner:
     def step(self, n: int, sample):
         """Step n: truth and sample at t_n to the recording and the firmware, PWM into the plant;
         returns the plant's StepResult (the truth and IMU sample at t_n+1)."""
-        time_us = n * self.period_us
+        time_us = self.time_offset_us + n * self.period_us
         self._step_now = n
         truth = self.plant.truth()
         if self.recorder is not None:
@@ -323,6 +324,41 @@ class LockstepRunner:
         """Resends, frames that failed their CRC, injected faults and failsafes of the ride so far."""
         return {"resends": self.resends, "bad_frames": self.mav.bad_frames,
                 "injected": self._injected(), "failsafes": list(self.failsafes)}
+
+    # -- calibration -----------------------------------------------------------------------
+    def calibrate(self, stand_plant, *, gyro: bool, level: bool, hold_s: float) -> None:
+        """What a user does before a ride: hold the robot still on the stand (stand_plant) and
+        send MAV_CMD_PREFLIGHT_CALIBRATION; the firmware averages the samples of the next
+        second, answers ACCEPTED and saves the result. Then HIL mode is entered again, so the
+        ride starts with a fresh filter on the calibrated signals. RideError when the firmware
+        refuses or fails it (with its STATUSTEXT)."""
+        d = self.mav.dialect
+        result = self.mav.command(d.MAV_CMD_PREFLIGHT_CALIBRATION, 1.0 if gyro else 0.0, 0.0, 0.0, 0.0,
+                                  2.0 if level else 0.0, timeout_s=3.0, keep_others=self.telemetry)
+        if result != d.MAV_RESULT_IN_PROGRESS:
+            raise RideError(f"the firmware refused the calibration (MAV_RESULT {result}): {self._said()}")
+        steps = int(round(hold_s * 1e6 / self.period_us))
+        ride_plant, ride_log = self.plant, self.log
+        self.plant, self.log = stand_plant, StepLog()
+        try:
+            sample = stand_plant.sample()
+            for n in range(steps):
+                sample = self.step(n, sample).imu
+            self.telemetry.extend(self.mav.drain())
+        finally:
+            self.plant, self.log = ride_plant, ride_log
+        acks = [m for m in self.telemetry if m.get_type() == "COMMAND_ACK"
+                and m.command == d.MAV_CMD_PREFLIGHT_CALIBRATION and m.result != d.MAV_RESULT_IN_PROGRESS]
+        if not acks or acks[-1].result != d.MAV_RESULT_ACCEPTED:
+            outcome = f"MAV_RESULT {acks[-1].result}" if acks else f"no answer in {hold_s:g} s"
+            raise RideError(f"the calibration failed ({outcome}): {self._said()}")
+        self.time_offset_us = steps * self.period_us
+        self.mav.set_hil(True)          # a new ride: the firmware restarts its clock and filter
+
+    def _said(self) -> str:
+        """The firmware's last STATUSTEXT, for an error message."""
+        texts = [m.text for m in self.telemetry if m.get_type() == "STATUSTEXT"]
+        return texts[-1] if texts else "no STATUSTEXT"
 
     def run(self, duration_s: float, progress: Callable[[int, int], None] | None = None) -> bool:
         """Ride for duration_s of simulated time; returns False when the robot fell (the ride stops)."""

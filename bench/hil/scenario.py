@@ -28,6 +28,11 @@ A scenario says how a ride starts and what happens during it:
     [link_faults]                # optional: damage the link (bench.faults.LinkFaults; --fault wins)
     flipped = 0.01               #   per byte: lost, flipped, doubled; delay_s; per written
     seed = 1                     #   frame: stall (with stall_s), stall_at_write; direction
+    [calibrate]                  # optional: before the ride the robot is held on the stand at
+    stand_deg = 0.0              #   stand_deg for hold_s while the firmware calibrates
+    hold_s = 2.0                 #   (MAV_CMD_PREFLIGHT_CALIBRATION: gyro offset, level trim),
+    gyro = true                  #   then released: the ride starts
+    level = true
 """
 from __future__ import annotations
 
@@ -43,7 +48,9 @@ from plant.disturbance import FAULT_KINDS, SENSORS
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 _TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params",
-             "link_faults"}
+             "link_faults", "calibrate"}
+_CALIBRATE_KEYS = {"stand_deg", "hold_s", "gyro", "level"}
+CALIBRATION_S = 1.0          # the firmware averages 100 samples at 100 Hz (firmware/core/calibration.h)
 _INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw_rad", "yaw_deg",
                  "yaw_rate_rad_s", "x_m", "y_m"}
 _PUSH_KEYS = {"at_s", "force_n", "duration_s", "height_m"}
@@ -82,6 +89,16 @@ class SensorFault:
 
 
 @dataclass(frozen=True)
+class Calibrate:
+    """The user's calibration before the ride: held on the stand at stand_deg for hold_s."""
+
+    stand_deg: float = 0.0
+    hold_s: float = 2.0
+    gyro: bool = True
+    level: bool = True
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything a ride needs besides the robot, the firmware and the seed."""
 
@@ -96,6 +113,7 @@ class Scenario:
     noise_scale: float = 1.0
     params: dict[str, float] = field(default_factory=dict)
     link_faults: LinkFaults | None = None   # damage to the link (bench.link.faults), None for a clean one
+    calibrate: Calibrate | None = None      # calibrate on the stand before the ride, None for no calibration
 
     def initial_state(self):
         """The plant's InitialState (degrees converted)."""
@@ -270,7 +288,29 @@ def load_scenario(name_or_path: str) -> Scenario:
         noise_scale=_noise_scale(f"{where} [imu]", imu.get("noise_scale", 1.0)),
         params={str(k): _param(f"{where} [params]", k, v) for k, v in params.items()},
         link_faults=_link_faults(where, _table(where, data, "link_faults") if "link_faults" in data else None),
+        calibrate=_calibrate(f"{where} [calibrate]", _table(where, data, "calibrate")) if "calibrate" in data else None,
     )
+
+
+def _flag(where: str, key: str, value) -> bool:
+    if not isinstance(value, bool):
+        raise ScenarioError(f"{where}: {key} must be true or false, got {value!r}")
+    return value
+
+
+def _calibrate(where: str, table: dict) -> Calibrate:
+    _check_keys(where, table, _CALIBRATE_KEYS)
+    stand_deg = _number(where, "stand_deg", table.get("stand_deg", 0.0))
+    hold_s = _number(where, "hold_s", table.get("hold_s", 2.0))
+    gyro, level = _flag(where, "gyro", table.get("gyro", True)), _flag(where, "level", table.get("level", True))
+    if not CALIBRATION_S < hold_s <= 60.0:
+        raise ScenarioError(f"{where}: hold_s must be more than the firmware's {CALIBRATION_S:g} s of averaging "
+                            f"and at most 60 s, got {hold_s!r}")
+    if abs(stand_deg) > 30.0:
+        raise ScenarioError(f"{where}: stand_deg must be within +-30 deg (the level trim's range), got {stand_deg!r}")
+    if not (gyro or level):
+        raise ScenarioError(f"{where}: nothing to calibrate: set gyro or level to true")
+    return Calibrate(stand_deg=stand_deg, hold_s=hold_s, gyro=gyro, level=level)
 
 
 def _link_faults(where: str, table: dict | None) -> LinkFaults | None:

@@ -15,8 +15,8 @@ LIB_PATH = ROOT / "firmware" / "build" / "host" / "libbalance_core.so"
 
 ENKF_N_MAX = 32
 ENKF_NOISE_MEAN, ENKF_NOISE_PLAIN = 0, 1   # enkf_noise_t: draws re-centred per step, plain draws
-PARAM_COUNT = 18
-PARAMS_VERSION = 2   # params.h: the EEPROM image layout
+PARAM_COUNT = 24
+PARAMS_VERSION = 3   # params.h: the EEPROM image layout
 
 
 class ImuRaw(C.Structure):
@@ -61,10 +61,15 @@ class PidState(C.Structure):
         "last_error", "integrated_error", "p_term", "i_term", "d_term", "output")]
 
 
+class SpeedHoldParams(C.Structure):
+    _fields_ = [(n, C.c_float) for n in ("rate_dps", "brake_deg", "limit_deg", "tau_s")]
+
+
 class Params(C.Structure):
     _fields_ = [("kf", KalmanParams), ("pid", PidParams)] + [(n, C.c_float) for n in (
         "loop_ms", "filter", "enkf_n", "enkf_seed", "enkf_noise", "tilt_limit_deg", "tilt_resume_deg",
-        "hil_timeout_ms", "telem_hz", "att_hz")]
+        "hil_timeout_ms", "telem_hz", "att_hz")] + [("hold", SpeedHoldParams)] + [
+        (n, C.c_float) for n in ("cal_gyro_dps", "cal_pitch_deg")]
 
 
 class ParamsInfo(C.Structure):
@@ -75,7 +80,7 @@ class ParamsInfo(C.Structure):
 class BalanceTelem(C.Structure):
     _fields_ = [(n, C.c_float) for n in (
         "accel_angle_rad", "gyro_rate_rad_s", "estimate_rad", "bias_rad_s", "angle_var_rad2",
-        "p_term", "i_term", "d_term", "output")]
+        "p_term", "i_term", "d_term", "output", "setpoint_rad")]
 
 
 class BalanceOut(C.Structure):
@@ -83,19 +88,28 @@ class BalanceOut(C.Structure):
                 ("filter", C.c_uint8), ("telem", BalanceTelem)]
 
 
+class SpeedHold(C.Structure):
+    _fields_ = [(n, C.c_float) for n in ("speed", "trim_deg", "setpoint_rad", "gain", "key_dt", "key_tau")]
+
+
+class Calibration(C.Structure):
+    _fields_ = [(n, C.c_float) for n in ("sum_rate", "min_rate", "max_rate", "sum_angle", "min_angle", "max_angle")] + [
+        ("count", C.c_uint8), ("what", C.c_uint8), ("status", C.c_uint8)]
+
+
 class FilterUnion(C.Union):
     _fields_ = [("kf", KalmanState), ("enkf", Enkf)]
 
 
 class Balance(C.Structure):
-    _fields_ = [("f", FilterUnion), ("pid", PidState), ("estimate_rad", C.c_float),
+    _fields_ = [("f", FilterUnion), ("pid", PidState), ("hold", SpeedHold), ("estimate_rad", C.c_float),
                 ("bias_rad_s", C.c_float), ("var_rad2", C.c_float), ("seed", C.c_float),
                 ("filter", C.c_uint8), ("enkf_n", C.c_uint8), ("enkf_noise", C.c_uint8),
                 ("tilt_off", C.c_bool), ("settling", C.c_bool)]
 
 
 ABI = [ImuRaw, ImuSi, KalmanParams, KalmanState, Enkf, PidParams, PidState, Params,
-       BalanceOut, Balance, ParamsInfo, Rng, Clock64]
+       BalanceOut, Balance, ParamsInfo, Rng, Clock64, SpeedHoldParams, SpeedHold, Calibration]
 
 P = C.POINTER
 _SIGNATURES = {
@@ -120,6 +134,11 @@ _SIGNATURES = {
     "enkf_step": (C.c_float, [P(Enkf), P(KalmanParams), C.c_float, C.c_float, C.c_float]),
     "enkf_member_angle": (C.c_float, [P(Enkf), C.c_uint8]),
     "enkf_member_bias": (C.c_float, [P(Enkf), C.c_uint8]),
+    "speed_hold_reset": (None, [P(SpeedHold)]),
+    "speed_hold_step": (C.c_float, [P(SpeedHold), P(SpeedHoldParams), C.c_float, C.c_float]),
+    "calibration_begin": (None, [P(Calibration), C.c_uint8]),
+    "calibration_add": (C.c_int, [P(Calibration), C.c_float, C.c_float]),
+    "calibration_result": (None, [P(Calibration), P(C.c_float), P(C.c_float)]),
     "pid_reset": (None, [P(PidState)]),
     "pid_step": (C.c_int, [P(PidState), P(PidParams), C.c_float, C.c_float]),
     "params_count": (C.c_uint8, []),

@@ -1,6 +1,10 @@
-"""The results table of docs/results.md: one ride per shipped scenario, as a markdown table.
+"""The results table of docs/results.md: each shipped scenario ridden by the paper's controller
+and by the default firmware, side by side, as a markdown table.
 
-    python -m bench.tools.results [--firmware ELF] [--robot NAME] [--seed N]
+    ./dev results   (python -m bench.tools.results) [--firmware ELF] [--robot NAME] [--seed N] [--duration S]
+
+"paper" is the firmware with the speed hold off (TRIM_RATE = 0: the paper's filter and PID
+verbatim), "default" the firmware as it ships.
 """
 from __future__ import annotations
 
@@ -12,37 +16,41 @@ from pathlib import Path
 from bench.hil.ride import RideSpec, run_ride
 from bench.hil.scenario import list_scenarios
 
-HEADER = ("| scenario | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) | accel rms (deg) "
-          "| estimate error std (deg) | bound at rest (deg) | drift (m) | real-time factor |\n"
-          "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+CONTROLLERS = {"paper": {"TRIM_RATE": 0}, "default": {}}
+HEADER = ("| scenario | controller | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) "
+          "| accel rms (deg) | estimate error std (deg) | bound at rest (deg) | drift (m) | max speed (m/s) "
+          "| real-time factor |\n|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
 def _cell(value, digits: int = 2) -> str:
     return "-" if value is None else f"{value:.{digits}f}"
 
 
-def row(name: str, summary) -> str:
+def row(name: str, controller: str, summary) -> str:
     """One table row of a ride's summary."""
     balanced = "yes" if summary.balanced else f"no, fell at {summary.fell_at_s:.2f} s"
-    return (f"| {name} | {summary.filter} | {balanced} | {_cell(summary.max_abs_pitch_deg, 1)} "
+    return (f"| {name} | {controller} | {summary.filter} | {balanced} | {_cell(summary.max_abs_pitch_deg, 1)} "
             f"| {_cell(summary.settle_time_s)} | {_cell(summary.est_rms_deg)} | {_cell(summary.accel_rms_deg)} "
             f"| {_cell(summary.est_std_deg, 3)} | {_cell(summary.est_bound_deg, 3)} "
-            f"| {summary.final_x_m:+.2f} | {summary.realtime_factor:.1f} |")
+            f"| {summary.final_x_m:+.2f} | {summary.max_abs_speed_m_s:.2f} | {summary.realtime_factor:.1f} |")
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Ride every shipped scenario and print the table."""
+    """Ride every shipped scenario with both controllers and print the table."""
     parser = argparse.ArgumentParser(prog="python -m bench.tools.results", description=__doc__.splitlines()[0])
     parser.add_argument("--firmware", type=Path)
     parser.add_argument("--robot", default="seed")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--duration", type=float, help="simulated seconds (default: each scenario's own)")
     args = parser.parse_args(argv)
     print(HEADER)
     with tempfile.TemporaryDirectory() as tmp:
         for name in list_scenarios():
-            spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=name, seed=args.seed,
-                            record=Path(tmp) / f"{name}.tlog")
-            print(row(name, run_ride(spec).summary), flush=True)
+            for controller, overrides in CONTROLLERS.items():
+                spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=name, seed=args.seed,
+                                duration_s=args.duration, overrides=overrides,
+                                record=Path(tmp) / f"{name}-{controller}.tlog")
+                print(row(name, controller, run_ride(spec).summary), flush=True)
     return 0
 
 

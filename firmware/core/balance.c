@@ -37,6 +37,7 @@ void balance_init(balance_t *b, const params_t *p)
     memset(b, 0, sizeof *b);
     filter_reset(b, p);
     pid_reset(&b->pid);
+    speed_hold_reset(&b->hold);
     b->tilt_off = false;
 }
 
@@ -93,27 +94,39 @@ static void telem_fill(const balance_t *b, float angle, float rate, float u, bal
     t->i_term = b->pid.i_term;
     t->d_term = b->pid.d_term;
     t->output = u;
+    t->setpoint_rad = b->hold.setpoint_rad;
+}
+
+/* PID on the speed hold's setpoint, then the next setpoint from this output; returns the PID status. */
+static pid_status_t balance_pid(balance_t *b, const params_t *p, float dt)
+{
+    const pid_status_t st = pid_step(&b->pid, &p->pid, b->hold.setpoint_rad, b->estimate_rad);
+    if (st == PID_NONFINITE) return st;
+    speed_hold_step(&b->hold, &p->hold, b->pid.output, dt);
+    if (!isfinite(b->hold.setpoint_rad)) speed_hold_reset(&b->hold);
+    return st;
+}
+
+/* The motors are off this step: no stale I, D or setpoint when they start again. */
+static uint8_t motors_off(balance_t *b, uint8_t flags)
+{
+    pid_reset(&b->pid);
+    speed_hold_reset(&b->hold);
+    return flags | BALANCE_FLAG_MOTORS_OFF;
 }
 
 /* Filter, failsafes and PID for an accepted dt; returns flags, the PID output (pwm) in *u. */
 static uint8_t control(balance_t *b, const params_t *p, float angle, float rate, float dt, float *u)
 {
     pid_status_t st;
-    if (!filter_run(b, p, angle, rate, dt)) {
-        pid_reset(&b->pid);
-        return BALANCE_FLAG_BAD_PARAM | BALANCE_FLAG_MOTORS_OFF;
-    }
+    if (!filter_run(b, p, angle, rate, dt)) return motors_off(b, BALANCE_FLAG_BAD_PARAM);
     if (!isfinite(b->estimate_rad)) {
         filter_reset(b, p);
-        pid_reset(&b->pid);
-        return BALANCE_FLAG_NONFINITE | BALANCE_FLAG_FILTER_RESET | BALANCE_FLAG_MOTORS_OFF;
+        return motors_off(b, BALANCE_FLAG_NONFINITE | BALANCE_FLAG_FILTER_RESET);
     }
     tilt_update(b, p, angle);
-    if (b->tilt_off) {
-        pid_reset(&b->pid); /* no stale I or D kick when the robot is stood up again */
-        return BALANCE_FLAG_FAILSAFE_TILT | BALANCE_FLAG_MOTORS_OFF;
-    }
-    st = pid_step(&b->pid, &p->pid, 0.0f, b->estimate_rad);
+    if (b->tilt_off) return motors_off(b, BALANCE_FLAG_FAILSAFE_TILT);
+    st = balance_pid(b, p, dt);
     if (st == PID_NONFINITE) return BALANCE_FLAG_NONFINITE | BALANCE_FLAG_MOTORS_OFF;
     *u = b->pid.output;
     return (st == PID_SATURATED) ? BALANCE_FLAG_SATURATED : 0u;
@@ -130,8 +143,8 @@ uint8_t balance_step(balance_t *b, const params_t *p, const imu_raw_t *raw, floa
         flags |= BALANCE_FLAG_FILTER_RESET;
     }
     imu_scale(raw, &si);
-    angle = imu_accel_pitch_rad(&si);
-    rate = imu_gyro_pitch_rate(&si);
+    angle = imu_accel_pitch_rad(&si) - p->cal_pitch_deg * DEG_TO_RAD;
+    rate = imu_gyro_pitch_rate(&si) - p->cal_gyro_dps * DEG_TO_RAD;
     if (!isfinite(dt_s) || dt_s <= 0.0f || dt_s > BALANCE_DT_MAX_S)
         flags |= BALANCE_FLAG_BAD_DT | BALANCE_FLAG_MOTORS_OFF;
     else

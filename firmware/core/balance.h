@@ -19,9 +19,15 @@
  *      gain takes seconds to reach the real tilt, so until it first comes within
  *      TILT_RESUME of the accelerometer angle, the larger of the two is checked
  *      (a robot switched on lying down keeps its motors off);
- *   6. PID with target 0 rad; both wheels get its output truncated toward zero
- *      (as the seed's int return does).  pwm_left/pwm_right are kept separate
- *      for steering later.
+ *   6. PID with the speed hold's setpoint as target (speed_hold.h; 0 rad with
+ *      TRIM_RATE = 0, the paper's controller); both wheels get its
+ *      output truncated toward zero (as the seed's int return does), and the
+ *      output feeds the next step's setpoint.  Whenever the motors are off the
+ *      speed hold restarts from 0.  pwm_left/pwm_right are kept separate for
+ *      steering later.
+ * The calibration (CAL_GYRO, CAL_PITCH) is subtracted from the gyro rate and the
+ * accelerometer pitch right after scaling: every filter and the telemetry see the
+ * corrected values.
  * Telemetry angle_var_rad2 is the VARIANCE of the angle estimate (rad^2; the
  * spread is its square root, taken on the PC to save a 500-cycle sqrt here):
  * P00 for the Kalman filters, the posterior ensemble variance of the member
@@ -38,6 +44,7 @@
 #include "enkf.h"
 #include "pid.h"
 #include "params.h"
+#include "speed_hold.h"
 
 #define BALANCE_DT_MAX_S 1.0f /* s, longer steps are refused */
 
@@ -62,6 +69,7 @@ typedef struct {
     float angle_var_rad2;         /* rad^2, variance of the estimate (see header comment) */
     float p_term, i_term, d_term; /* pwm, PID terms before K */
     float output;                 /* pwm, PID output -255..255 (0 when motors off) */
+    float setpoint_rad;           /* rad, the PID's target this step (speed hold) */
 } balance_telem_t;
 
 typedef struct {
@@ -78,6 +86,7 @@ typedef struct {
         enkf_t enkf;       /* FILTER 2 */
     } f;
     pid_state_t pid;
+    speed_hold_t hold;  /* the PID's setpoint from the low-passed PWM */
     float estimate_rad; /* rad, last estimate */
     float bias_rad_s;   /* rad/s, last bias */
     float var_rad2;     /* rad^2, last estimate variance */

@@ -5,9 +5,10 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "balance.h"
+#include "calibration.h"
 #include "clock.h"
 
-/* Size in bytes of the core struct named by which (0..12), 0 if unknown. */
+/* Size in bytes of the core struct named by which (0..15), 0 if unknown. */
 uint16_t core_abi_sizeof(uint8_t which);
 
 uint16_t core_abi_sizeof(uint8_t which)
@@ -26,6 +27,9 @@ uint16_t core_abi_sizeof(uint8_t which)
     case 10: return sizeof(params_info_t);
     case 11: return sizeof(rng_t);
     case 12: return sizeof(clock64_t);
+    case 13: return sizeof(speed_hold_params_t);
+    case 14: return sizeof(speed_hold_t);
+    case 15: return sizeof(calibration_t);
     default: return 0;
     }
 }

@@ -25,5 +25,11 @@
 #define DEFAULT_HIL_TIMEOUT 250.0f    /* ms of firmware time without a HIL sample: motors off */
 #define DEFAULT_TELEM_HZ    10.0f     /* Hz, BALANCE_STATE rate in normal mode */
 #define DEFAULT_ATT_HZ      5.0f      /* Hz, ATTITUDE rate in normal mode */
+#define DEFAULT_TRIM_RATE   10.0f /* deg/s of setpoint change at full PWM (speed hold's integral; 0: off) */
+#define DEFAULT_TRIM_BRAKE  15.0f /* deg of setpoint at full PWM (speed hold's proportional part) */
+#define DEFAULT_TRIM_LIMIT  10.0f /* deg, magnitude limit of the setpoint */
+#define DEFAULT_TRIM_TAU    0.2f  /* s, time constant of the speed low-pass */
+#define DEFAULT_CAL_GYRO    0.0f  /* deg/s, gyro pitch-rate offset (MAV_CMD_PREFLIGHT_CALIBRATION) */
+#define DEFAULT_CAL_PITCH   0.0f  /* deg, accelerometer pitch when level (calibration) */
 
 #endif /* DEFAULTS_H */

@@ -39,6 +39,12 @@ static const params_entry_t params_table[PARAM_COUNT] FLASH_TABLE = {
     ROW("HIL_TIMEOUT", "ms", UINT16, hil_timeout_ms, DEFAULT_HIL_TIMEOUT, 20.0f, 60000.0f),
     ROW("TELEM_HZ", "Hz", UINT8, telem_hz, DEFAULT_TELEM_HZ, 0.0f, 100.0f),
     ROW("ATT_HZ", "Hz", UINT8, att_hz, DEFAULT_ATT_HZ, 0.0f, 50.0f),
+    ROW("TRIM_RATE", "deg/s", REAL32, hold.rate_dps, DEFAULT_TRIM_RATE, 0.0f, 90.0f),
+    ROW("TRIM_BRAKE", "deg", REAL32, hold.brake_deg, DEFAULT_TRIM_BRAKE, 0.0f, 45.0f),
+    ROW("TRIM_LIMIT", "deg", REAL32, hold.limit_deg, DEFAULT_TRIM_LIMIT, 0.0f, 30.0f),
+    ROW("TRIM_TAU", "s", REAL32, hold.tau_s, DEFAULT_TRIM_TAU, 0.01f, 10.0f),
+    ROW("CAL_GYRO", "deg/s", REAL32, cal_gyro_dps, DEFAULT_CAL_GYRO, -100.0f, 100.0f),
+    ROW("CAL_PITCH", "deg", REAL32, cal_pitch_deg, DEFAULT_CAL_PITCH, -30.0f, 30.0f),
 };
 
 #define TEXT_LEN 40
@@ -55,6 +61,7 @@ static const char params_texts[PARAMS_STATUS_COUNT][TEXT_LEN] FLASH_TABLE = {
     "EEPROM wrong version: defaults loaded",
     "EEPROM bad CRC: defaults loaded",
     "EEPROM bad value: defaults loaded",
+    "EEPROM older image: migrated",
 };
 
 static void entry_load(uint8_t idx, params_entry_t *e)
@@ -196,40 +203,58 @@ static uint8_t image_blank(const uint8_t *buf)
     return 1;
 }
 
+/* Values an image of this version holds; 0 for a version this firmware cannot read. */
+static uint8_t image_count(uint8_t version)
+{
+    switch (version) {
+    case 1: return PARAM_ENKF_NOISE + 5; /* up to ATT_HZ, without ENKF_NOISE */
+    case 2: return PARAM_ATT_HZ + 1;
+    case PARAMS_VERSION: return PARAM_COUNT;
+    default: return 0;
+    }
+}
+
+/* Table index of an image's i-th value: version 1 had no ENKF_NOISE, otherwise table order. */
+static uint8_t image_index(uint8_t version, uint8_t i)
+{
+    return (version == 1 && i >= PARAM_ENKF_NOISE) ? (uint8_t)(i + 1) : i;
+}
+
 /* Header and CRC checks, in the order that names the most likely cause. */
 static params_status_t image_check(const uint8_t *buf)
 {
     uint16_t crc;
+    size_t len;
     if (image_blank(buf)) return PARAMS_EEPROM_BLANK;
     if (buf[0] != PARAMS_MAGIC0 || buf[1] != PARAMS_MAGIC1) return PARAMS_EEPROM_MAGIC;
-    if (buf[2] != PARAMS_VERSION || buf[3] != PARAM_COUNT) return PARAMS_EEPROM_VERSION;
-    crc = params_crc16(buf, PARAMS_IMAGE_SIZE - 2);
-    if (buf[PARAMS_IMAGE_SIZE - 2] != (uint8_t)(crc & 0xFFu) ||
-        buf[PARAMS_IMAGE_SIZE - 1] != (uint8_t)(crc >> 8))
-        return PARAMS_EEPROM_CRC;
+    if (image_count(buf[2]) == 0 || buf[3] != image_count(buf[2])) return PARAMS_EEPROM_VERSION;
+    len = 4 + 4 * (size_t)buf[3];
+    crc = params_crc16(buf, len);
+    if (buf[len] != (uint8_t)(crc & 0xFFu) || buf[len + 1] != (uint8_t)(crc >> 8)) return PARAMS_EEPROM_CRC;
     return PARAMS_OK;
 }
 
-/* Copy every value out of a checked image into p, validating each. */
+/* Copy every value out of a checked image into p (defaults for those it lacks), validating each. */
 static params_status_t image_values(params_t *p, const uint8_t *buf)
 {
     params_entry_t e;
     uint8_t i;
-    for (i = 0; i < PARAM_COUNT; i++) {
+    params_defaults(p);
+    for (i = 0; i < buf[3]; i++) {
         float v;
         memcpy(&v, &buf[4 + 4 * i], 4);
-        entry_load(i, &e);
+        entry_load(image_index(buf[2], i), &e);
         if (value_check(&e, v) != PARAMS_OK) return PARAMS_EEPROM_INVALID;
         *param_slot(p, e.offset) = v;
     }
     if (tilt_check(p->tilt_limit_deg, p->tilt_resume_deg) != PARAMS_OK) return PARAMS_EEPROM_INVALID;
-    return PARAMS_OK;
+    return (buf[2] == PARAMS_VERSION) ? PARAMS_OK : PARAMS_EEPROM_MIGRATED;
 }
 
 params_status_t params_decode(params_t *p, const uint8_t *buf, size_t size)
 {
     params_status_t st = (size < PARAMS_IMAGE_SIZE) ? PARAMS_ERR_BUFFER : image_check(buf);
     if (st == PARAMS_OK) st = image_values(p, buf);
-    if (st != PARAMS_OK) params_defaults(p);
+    if (st != PARAMS_OK && st != PARAMS_EEPROM_MIGRATED) params_defaults(p);
     return st;
 }

@@ -12,6 +12,9 @@
  *   [0..1] magic 'B','B'   [2] PARAMS_VERSION   [3] PARAM_COUNT
  *   [4 .. 4+4*PARAM_COUNT-1] values as IEEE-754 float32, table order
  *   [last 2] CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) of all bytes before it.
+ * Older images (PARAMS_VERSION 1: 17 values, before ENKF_NOISE; 2: 18 values,
+ * before the TRIM_* and CAL_* parameters) are migrated: their values are kept,
+ * the parameters they did not have take their defaults (PARAMS_EEPROM_MIGRATED).
  * The HAL does the EEPROM I/O; this module only turns params into bytes and back.
  */
 #ifndef PARAMS_H
@@ -21,10 +24,11 @@
 #include <stdint.h>
 #include "kalman.h"
 #include "pid.h"
+#include "speed_hold.h"
 
 #define PARAMS_NAME_LEN  16 /* MAVLink param_id length, no NUL when full */
 #define PARAMS_UNITS_LEN 12 /* units string incl. NUL */
-#define PARAMS_VERSION   2
+#define PARAMS_VERSION   3
 #define PARAMS_MAGIC0    0x42 /* 'B' */
 #define PARAMS_MAGIC1    0x42 /* 'B' */
 
@@ -34,7 +38,8 @@
 #define PARAMS_TYPE_INT32  6
 #define PARAMS_TYPE_REAL32 9
 
-/* Indices into the table; the order is the PARAM_VALUE index and the image order. */
+/* Indices into the table; the order is the PARAM_VALUE index and the image order.
+ * New parameters go at the end (an older image is then a prefix, or nearly). */
 enum {
     PARAM_Q_ANGLE,
     PARAM_Q_GYRO,
@@ -54,6 +59,12 @@ enum {
     PARAM_HIL_TIMEOUT,
     PARAM_TELEM_HZ,
     PARAM_ATT_HZ,
+    PARAM_TRIM_RATE,
+    PARAM_TRIM_BRAKE,
+    PARAM_TRIM_LIMIT,
+    PARAM_TRIM_TAU,
+    PARAM_CAL_GYRO,
+    PARAM_CAL_PITCH,
     PARAM_COUNT
 };
 
@@ -72,23 +83,27 @@ typedef enum {
     PARAMS_EEPROM_VERSION,  /* other version or count: defaults restored */
     PARAMS_EEPROM_CRC,      /* CRC mismatch: defaults restored */
     PARAMS_EEPROM_INVALID,  /* CRC good but a value invalid: defaults restored */
+    PARAMS_EEPROM_MIGRATED, /* an older version's image: its values kept, the newer parameters default */
     PARAMS_STATUS_COUNT
 } params_status_t;
 
 /* All parameters, in table order (the table records each field's offset). */
 typedef struct {
-    kalman_params_t kf;    /* Q_ANGLE rad^2/s, Q_GYRO rad^2/s^3, R_ANGLE rad^2 */
-    pid_params_t pid;      /* PID_P, PID_I, PID_D, PID_K, PID_GUARD */
-    float loop_ms;         /* ms, control period in normal mode */
-    float filter;          /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
-    float enkf_n;          /* EnKF members, 2..32 */
-    float enkf_seed;       /* EnKF PRNG seed */
-    float enkf_noise;      /* EnKF forecast draws: 0 mean-preserving, 1 plain */
-    float tilt_limit_deg;  /* deg, failsafe threshold */
-    float tilt_resume_deg; /* deg, upright-again threshold */
-    float hil_timeout_ms;  /* ms of firmware time without a HIL sample */
-    float telem_hz;        /* Hz, BALANCE_STATE in normal mode */
-    float att_hz;          /* Hz, ATTITUDE in normal mode */
+    kalman_params_t kf;       /* Q_ANGLE rad^2/s, Q_GYRO rad^2/s^3, R_ANGLE rad^2 */
+    pid_params_t pid;         /* PID_P, PID_I, PID_D, PID_K, PID_GUARD */
+    float loop_ms;            /* ms, control period in normal mode */
+    float filter;             /* 0 none, 1 seed KF, 2 EnKF, 3 textbook KF */
+    float enkf_n;             /* EnKF members, 2..32 */
+    float enkf_seed;          /* EnKF PRNG seed */
+    float enkf_noise;         /* EnKF forecast draws: 0 mean-preserving, 1 plain */
+    float tilt_limit_deg;     /* deg, failsafe threshold */
+    float tilt_resume_deg;    /* deg, upright-again threshold */
+    float hil_timeout_ms;     /* ms of firmware time without a HIL sample */
+    float telem_hz;           /* Hz, BALANCE_STATE in normal mode */
+    float att_hz;             /* Hz, ATTITUDE in normal mode */
+    speed_hold_params_t hold; /* TRIM_RATE deg/s (0: off), TRIM_BRAKE deg, TRIM_LIMIT deg, TRIM_TAU s */
+    float cal_gyro_dps;       /* deg/s, subtracted from the gyro pitch rate */
+    float cal_pitch_deg;      /* deg, subtracted from the accelerometer pitch */
 } params_t;
 
 /* One table row copied out of flash. */
@@ -129,7 +144,8 @@ uint16_t params_crc16(const uint8_t *buf, size_t len);
 /* Write the EEPROM image into buf; returns bytes written, 0 if size < PARAMS_IMAGE_SIZE. */
 size_t params_encode(const params_t *p, uint8_t *buf, size_t size);
 
-/* Load an EEPROM image; on any failure p gets the defaults and the status says why. */
+/* Load an EEPROM image (an older one migrated: PARAMS_EEPROM_MIGRATED); on any failure p gets
+ * the defaults and the status says why. */
 params_status_t params_decode(params_t *p, const uint8_t *buf, size_t size);
 
 #endif /* PARAMS_H */

@@ -16,6 +16,15 @@ balance_t app_balance;
 balance_out_t app_out;
 app_state_t app;
 
+#define RAD_TO_DEG (180.0f / IMU_PI)
+
+static struct {
+    calibration_t cal;
+    uint8_t system, component; /* who asked: the final COMMAND_ACK goes to them */
+} calib;
+
+static void calibration_finish(void);
+
 /* ------------------------------------------------------ shared helpers */
 
 void app_say(uint8_t severity, const char *text_in_flash)
@@ -36,8 +45,23 @@ static uint16_t map_flags(const balance_out_t *o)
     return f;
 }
 
+/* During a calibration: this sample's raw pitch rate and accelerometer pitch into it. */
+static void calibration_sample(const imu_raw_t *raw)
+{
+    imu_si_t si;
+    imu_scale(raw, &si);
+    if (calibration_add(&calib.cal, imu_gyro_pitch_rate(&si) * RAD_TO_DEG,
+                        imu_accel_pitch_rad(&si) * RAD_TO_DEG) != CAL_RUNNING) {
+        calibration_finish();
+    }
+}
+
 void app_run_step(const imu_raw_t *raw, float dt_s, uint16_t extra_flags, bool motors_allowed)
 {
+    if (calib.cal.status == CAL_RUNNING) {
+        calibration_sample(raw);
+        motors_allowed = false; /* the robot is held still while it calibrates */
+    }
     hal_step_timer_start();
     balance_step(&app_balance, &app_params, raw, dt_s, &app_out);
     app.out_flags = map_flags(&app_out) | extra_flags;
@@ -106,6 +130,66 @@ static uint8_t command_storage(float action)
     return MAV_RESULT_ACCEPTED;
 }
 
+/* MAV_CMD_PREFLIGHT_CALIBRATION: param1 1 the gyro's offset, param5 2 the level trim (both
+ * may be asked at once); every other field 0. The next CAL_SAMPLES steps are averaged with
+ * the motors off, answered now with IN_PROGRESS and at the end with ACCEPTED (the result
+ * saved in EEPROM) or FAILED. Refused while the motors run. */
+static uint8_t command_calibration(const mavlink_command_long_t *cmd, uint8_t from_system,
+                                   uint8_t from_component)
+{
+    uint8_t what = 0;
+    if (cmd->param1 == 1.0f) what |= CAL_WHAT_GYRO;
+    if (cmd->param5 == 2.0f) what |= CAL_WHAT_LEVEL;
+    bool others = (cmd->param1 != 0.0f && cmd->param1 != 1.0f) || cmd->param2 != 0.0f ||
+                  cmd->param3 != 0.0f || cmd->param4 != 0.0f ||
+                  (cmd->param5 != 0.0f && cmd->param5 != 2.0f) || cmd->param6 != 0.0f || cmd->param7 != 0.0f;
+    if (others) return MAV_RESULT_UNSUPPORTED;
+    if (what == 0) return MAV_RESULT_DENIED;
+    if (calib.cal.status == CAL_RUNNING) return MAV_RESULT_TEMPORARILY_REJECTED;
+    if (app_motors_active()) {
+        app_say(MAV_SEVERITY_WARNING, FLASH_STR("calibration refused: motors on"));
+        return MAV_RESULT_TEMPORARILY_REJECTED;
+    }
+    if (!app.hil_mode && !normal_imu_ok()) {
+        app_say(MAV_SEVERITY_WARNING, FLASH_STR("calibration refused: no IMU"));
+        return MAV_RESULT_FAILED;
+    }
+    calibration_begin(&calib.cal, what);
+    calib.system = from_system;
+    calib.component = from_component;
+    app_say(MAV_SEVERITY_INFO, FLASH_STR("calibrating: hold the robot still"));
+    return MAV_RESULT_IN_PROGRESS;
+}
+
+/* Set a calibration parameter from its result; false if the table refuses it (out of range). */
+static bool calibration_take(uint8_t index, float value)
+{
+    if (params_set_index(&app_params, index, value) != PARAMS_OK) return false;
+    param_store_send(index);
+    return true;
+}
+
+/* The end of a calibration: take, save and report the result, or say why not. */
+static void calibration_finish(void)
+{
+    uint8_t result = MAV_RESULT_FAILED;
+    float gyro_dps, pitch_deg;
+    calibration_result(&calib.cal, &gyro_dps, &pitch_deg);
+    if (calib.cal.status == CAL_MOVED) {
+        app_say(MAV_SEVERITY_WARNING, FLASH_STR("calibration failed: the robot moved"));
+    } else if (((calib.cal.what & CAL_WHAT_GYRO) && !calibration_take(PARAM_CAL_GYRO, gyro_dps)) ||
+               ((calib.cal.what & CAL_WHAT_LEVEL) && !calibration_take(PARAM_CAL_PITCH, pitch_deg))) {
+        app_say(MAV_SEVERITY_WARNING, FLASH_STR("calibration failed: offset out of range"));
+    } else {
+        param_store_save();
+        app_say(MAV_SEVERITY_INFO, FLASH_STR("calibration done and saved"));
+        result = MAV_RESULT_ACCEPTED;
+    }
+    calib.cal.status = CAL_IDLE;
+    balance_init(&app_balance, &app_params); /* the filter restarts on the corrected signals */
+    telemetry_command_ack(MAV_CMD_PREFLIGHT_CALIBRATION, result, calib.system, calib.component);
+}
+
 /* MAV_CMD_DO_SET_MODE: param1 is the base mode, MAV_MODE_FLAG bits, an integer 0..255;
  * anything else (NaN, negative, fractional, larger) is refused, never converted. */
 static uint8_t command_set_mode(float base_mode)
@@ -123,13 +207,14 @@ static uint8_t command_set_mode(float base_mode)
     return MAV_RESULT_ACCEPTED;
 }
 
-/* COMMAND_LONG: HIL mode, parameter storage, reboot; answered with COMMAND_ACK. */
+/* COMMAND_LONG: HIL mode, parameter storage, calibration, reboot; answered with COMMAND_ACK. */
 static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, uint8_t from_component)
 {
     uint8_t result = MAV_RESULT_UNSUPPORTED;
     switch (cmd->command) {
     case MAV_CMD_DO_SET_MODE: result = command_set_mode(cmd->param1); break;
     case MAV_CMD_PREFLIGHT_STORAGE: result = command_storage(cmd->param1); break;
+    case MAV_CMD_PREFLIGHT_CALIBRATION: result = command_calibration(cmd, from_system, from_component); break;
     case MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
         result = cmd->param1 == 1.0f ? MAV_RESULT_ACCEPTED : MAV_RESULT_UNSUPPORTED;
         break;

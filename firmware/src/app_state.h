@@ -8,6 +8,7 @@
 
 extern "C" {
 #include "balance.h" /* the pure core is C */
+#include "calibration.h"
 #include "params.h"
 }
 

@@ -8,7 +8,7 @@
 
 #define EEPROM_PARAMS_ADDR 0
 
-static void send_param(uint8_t index)
+void param_store_send(uint8_t index)
 {
     params_info_t info;
     if (params_info(index, &info) == PARAMS_OK) {
@@ -26,7 +26,7 @@ static void param_name(char name[17], const char param_id[16])
 void param_store_on_request_list(void)
 {
     for (uint8_t i = 0; i < params_count(); i++) {
-        send_param(i);
+        param_store_send(i);
     }
 }
 
@@ -36,7 +36,7 @@ void param_store_on_request_read(const mavlink_param_request_read_t *req)
     param_name(name, req->param_id);
     int16_t i = req->param_index >= 0 ? req->param_index : params_index(name);
     if (i >= 0 && i < params_count()) {
-        send_param((uint8_t)i);
+        param_store_send((uint8_t)i);
     }
 }
 
@@ -57,7 +57,7 @@ void param_store_on_set(const mavlink_param_set_t *req)
         telemetry_statustext(MAV_SEVERITY_WARNING, text);
     }
     if (i >= 0) {
-        send_param((uint8_t)i); /* the echo carries the new value, or the unchanged one */
+        param_store_send((uint8_t)i); /* the echo carries the new value, or the unchanged one */
     }
 }
 

@@ -11,6 +11,8 @@ extern "C" {
 #include "params.h"
 }
 
+/* PARAM_VALUE of the parameter at index. */
+void param_store_send(uint8_t index);
 /* PARAM_REQUEST_LIST: send every parameter. */
 void param_store_on_request_list(void);
 /* PARAM_REQUEST_READ: by name, or by index when index >= 0. */

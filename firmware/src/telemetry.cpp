@@ -103,6 +103,7 @@ void telemetry_state(uint64_t time_us, const balance_telem_t *t, uint16_t step_u
     m.stack_free = stack_free_bytes;
     m.flags = flags;
     m.filter = filter;
+    m.setpoint = t->setpoint_rad;
     SEND(BALANCE_STATE, m);
 }
 

@@ -25,6 +25,11 @@ def test_degrees_become_the_plants_radians():
     ("[initial]\npitch_deg = nan\n", "finite number"),
     ("[ground]\ncontact = \"ice\"\n", "contact 'ice'"),
     ("duration_s = [\n", "bad.toml"),
+    ("[calibrate]\nhold_s = 0.5\n", "hold_s must be more than the firmware's 1 s"),
+    ("[calibrate]\nstand_deg = 40\n", "stand_deg must be within"),
+    ("[calibrate]\ngyro = 1\n", "gyro must be true or false"),
+    ("[calibrate]\ngyro = false\nlevel = false\n", "nothing to calibrate"),
+    ("[calibrate]\nseconds = 2\n", "unknown key 'seconds'"),
 ])
 def test_bad_files_name_the_file_and_the_problem(tmp_path, text, expected):
     path = tmp_path / "bad.toml"
@@ -37,3 +42,11 @@ def test_bad_files_name_the_file_and_the_problem(tmp_path, text, expected):
 def test_unknown_name_lists_the_shipped_ones():
     with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*default"):
         load_scenario("nope")
+
+
+def test_a_calibration_table_is_read_with_its_defaults(tmp_path):
+    path = tmp_path / "cal.toml"
+    path.write_text("[calibrate]\nstand_deg = 2.5\n")
+    cal = load_scenario(str(path)).calibrate
+    assert (cal.stand_deg, cal.hold_s, cal.gyro, cal.level) == (2.5, 2.0, True, True), f"{cal}"
+    assert load_scenario("upright").calibrate is None, "a scenario without [calibrate] does not calibrate"

@@ -17,7 +17,9 @@ CPU_HZ = 16_000_000
 
 
 def test_tilt_beyond_the_limit_stops_the_motors_in_the_loop(hil):
-    ride = hil("tilt_forward", duration_s=10.0, overrides={"FILTER": 0, "TILT_LIMIT": 15, "TILT_RESUME": 2})
+    # the paper's controller (no speed hold) runs away and falls: the failsafe then trips
+    ride = hil("tilt_forward", duration_s=10.0,
+               overrides={"FILTER": 0, "TILT_LIMIT": 15, "TILT_RESUME": 2, "TRIM_RATE": 0})
     log = ride.runner.log
     d = ride.runner.mav.dialect
     over = [i for i, e in enumerate(log.estimate_rad) if abs(e) > math.radians(15)]

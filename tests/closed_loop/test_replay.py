@@ -14,11 +14,15 @@ from bench.mavlink.tlog import TlogReader, TlogWriter
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory, bench_target, firmware):
-    """A 2 s bench ride with R_ANGLE = 0.05, recorded (the simulated target: its plant's truth is recorded)."""
+    """A 2 s bench ride with R_ANGLE = 0.05, recorded (the simulated target: its plant's truth is recorded).
+
+    The speed hold is off (TRIM_RATE = 0): its setpoint feeds on the firmware's own output, so
+    in an open-loop replay, where no plant answers the output, it amplifies any difference
+    (a changed R_ANGLE of 0.02 % reaches 10 PWM in a second) and no tolerance would hold."""
     if not bench_target.is_sim:
         pytest.skip("needs the simavr target (--bench-target sim)")
     path = tmp_path_factory.mktemp("replay") / "ride.tlog"
-    run_ride(RideSpec(firmware=firmware, duration_s=2.0, overrides={"R_ANGLE": 0.05}, record=path))
+    run_ride(RideSpec(firmware=firmware, duration_s=2.0, overrides={"R_ANGLE": 0.05, "TRIM_RATE": 0}, record=path))
     return path
 
 

@@ -53,13 +53,18 @@ def test_lean_forward_gives_positive_pwm(core, defaults, filt):
     assert out.pwm_left < 0, f"FILTER {filt}: 3 deg backward gave pwm {out.pwm_left}"
 
 
-def test_filter0_feeds_accel_angle_to_pid(core, defaults):
-    bot, pid = Bot(core, defaults, FILTER=0), FloatPid(RefPid())
+@pytest.mark.parametrize("trim_rate", [0.0, 10.0], ids=["paper", "speed-hold"])
+def test_filter0_feeds_accel_angle_to_pid(core, defaults, trim_rate):
+    """The PID's target is the setpoint the previous step left (0 for the paper's controller)."""
+    bot, pid = Bot(core, defaults, FILTER=0, TRIM_RATE=trim_rate), FloatPid(RefPid())
+    target = np.float32(0.0)
     for theta in (0.01, 0.02, -0.005, 0.0):
         out = bot.step(raw_for(theta))
         assert out.telem.estimate_rad == out.telem.accel_angle_rad, "FILTER 0 must pass the accel angle"
-        want = pid.step(0.0, np.float32(out.telem.accel_angle_rad))
+        want = pid.step(target, np.float32(out.telem.accel_angle_rad))
         assert out.telem.output == want and out.pwm_left == int(want), "PID output or truncation differs"
+        target = np.float32(out.telem.setpoint_rad)
+    assert (target != 0) == (trim_rate != 0), f"TRIM_RATE {trim_rate}: setpoint {target} after 4 steps"
 
 
 def test_filter1_is_the_seed_filter(core, defaults):

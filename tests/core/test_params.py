@@ -10,14 +10,15 @@ import pytest
 from bench.testing.core_lib import PARAM_COUNT, PARAMS_VERSION, Params, ParamsInfo
 
 OK, UNKNOWN, NONFINITE, RANGE, NOT_INTEGER, CONFLICT, BUFFER = range(7)
-BLANK, MAGIC, VERSION, CRC, INVALID = range(7, 12)
+BLANK, MAGIC, VERSION, CRC, INVALID, MIGRATED = range(7, 13)
 IMAGE_SIZE = 4 + 4 * PARAM_COUNT + 2
 REAL32, UINT8, UINT16, INT32 = 9, 1, 3, 6
 
 PAPER = {"Q_ANGLE": 0.001, "Q_GYRO": 0.05, "R_ANGLE": 0.03, "PID_P": 1790.005, "PID_I": 0.129,
          "PID_D": 96.881, "PID_K": 1.5, "PID_GUARD": 10, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16,
          "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
-REQUIRED = set(PAPER) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ"}
+REQUIRED = set(PAPER) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ", "TRIM_RATE", "TRIM_BRAKE",
+                         "TRIM_LIMIT", "TRIM_TAU", "CAL_GYRO", "CAL_PITCH"}
 
 
 def info(core, i: int) -> ParamsInfo:
@@ -202,3 +203,40 @@ def test_short_buffers_refused(core, defaults):
     assert core.params_encode(C.byref(defaults), buf, IMAGE_SIZE - 1) == 0
     st, p = decode(core, encode(core, defaults)[:-1])
     assert st == BUFFER and bytes(p) == bytes(defaults)
+
+
+# Older images: the parameters each version held, in image order (params.h).
+V1_NAMES = ["Q_ANGLE", "Q_GYRO", "R_ANGLE", "PID_P", "PID_I", "PID_D", "PID_K", "PID_GUARD", "LOOP_MS", "FILTER",
+            "ENKF_N", "ENKF_SEED", "TILT_LIMIT", "TILT_RESUME", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"]
+V2_NAMES = V1_NAMES[:12] + ["ENKF_NOISE"] + V1_NAMES[12:]
+
+
+def old_image(core, version: int, names: list[str], values: dict[str, float]) -> bytes:
+    """An image of an older version: header, the named values in order, CRC, padded as EEPROM."""
+    defaults = Params()
+    core.params_defaults(C.byref(defaults))
+    floats = [values.get(n, get(core, defaults, n)) for n in names]
+    body = bytes([0x42, 0x42, version, len(names)]) + struct.pack(f"<{len(names)}f", *floats)
+    crc = core.params_crc16(body, len(body))
+    return body + crc.to_bytes(2, "little") + b"\xff" * (IMAGE_SIZE - len(body) - 2)
+
+
+@pytest.mark.parametrize("version,names", [(1, V1_NAMES), (2, V2_NAMES)], ids=["v1", "v2"])
+def test_an_older_image_is_migrated_keeping_its_values(core, defaults, version, names):
+    saved = {"PID_P": 1234.5, "TILT_LIMIT": 30.0, "ATT_HZ": 7.0, "ENKF_SEED": 99.0}
+    st, p = decode(core, old_image(core, version, names, saved))
+    assert st == MIGRATED, f"version {version}: status {st}, expected MIGRATED ({MIGRATED})"
+    for name, value in saved.items():
+        assert get(core, p, name) == pytest.approx(value), f"version {version}: {name} not kept"
+    for name in set(table(core)) - set(names):
+        assert get(core, p, name) == get(core, defaults, name), f"version {version}: {name} should be its default"
+    text = C.create_string_buffer(40)
+    core.params_status_text(MIGRATED, text, 40)
+    assert text.value == b"EEPROM older image: migrated", text.value
+
+
+def test_an_older_image_with_a_bad_crc_restores_the_defaults(core, defaults):
+    image = bytearray(old_image(core, 2, V2_NAMES, {"PID_P": 1234.5}))
+    image[4 + 4 * len(V2_NAMES)] ^= 0x01
+    st, p = decode(core, image)
+    assert st == CRC and bytes(p) == bytes(defaults), f"status {st}"

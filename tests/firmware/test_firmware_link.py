@@ -57,7 +57,7 @@ def test_burst_over_4kb_arrives_complete(mav: Mav):
     # until 1 s passes without a PARAM_VALUE: a HEARTBEAT comes every second, so waiting for
     # 1 s of silence could last forever
     frames, last_value_at = [], time.monotonic()
-    give_up_at = last_value_at + 30.0     # 7 lists of 18 parameters take well under a second
+    give_up_at = last_value_at + 30.0     # 7 lists of 24 parameters take well under a second
     while time.monotonic() - last_value_at < 1.0:
         assert time.monotonic() < give_up_at, "PARAM_VALUEs still coming 30 s after 7 PARAM_REQUEST_LISTs"
         msg = mav.recv(timeout_s=0.1)
@@ -91,7 +91,8 @@ def test_every_frame_sent_is_byte_identical_to_pymavlinks(mav: Mav):
     mav.wait_heartbeat()                                   # HEARTBEAT, STATUSTEXTs of the boot
     mav.read_params()                                      # PARAM_VALUE
     assert mav.set_param("FILTER", 7.5) != 7.5             # refused: STATUSTEXT and the old value
-    mav.set_param("FILTER", 0)                             # BALANCE_STATE then ends in a zero byte
+    mav.set_param("FILTER", 0)                             # with the speed hold off BALANCE_STATE then
+    mav.set_param("TRIM_RATE", 0)                          # ends in zero bytes (filter, setpoint)
     mav.set_hil(True)                                      # COMMAND_ACK
     for n in range(1, 4):
         mav.send_hil_imu(n * STEP_US, (40, -3, 250), (-7, 1200, 5))
@@ -102,5 +103,6 @@ def test_every_frame_sent_is_byte_identical_to_pymavlinks(mav: Mav):
         assert kind in kinds, f"no {kind} among the frames heard: {sorted(kinds)}"
     for raw in frames:
         assert _repacked(mav, raw) == raw, f"frame differs from pymavlink's: {raw.hex()}"
-    assert any(len(f) < 12 + 51 for f in frames if f[7:10] == bytes([0x6E, 0xCF, 0x00])), (
+    full = 12 + 55                                         # header, CRC and the whole 55-byte payload
+    assert any(len(f) < full for f in frames if f[7:10] == bytes([0x6E, 0xCF, 0x00])), (
         "no trimmed BALANCE_STATE: the test did not exercise payload trimming")

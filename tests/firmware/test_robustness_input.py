@@ -358,6 +358,8 @@ PARAM_LIMITS = {   # (min, max, integer) of params.c's table
     "PID_K": (0.0, 100.0, False), "PID_GUARD": (0.0, 1000.0, False), "LOOP_MS": (1.0, 100.0, True),
     "FILTER": (0.0, 3.0, True), "ENKF_N": (2.0, 32.0, True), "ENKF_SEED": (1.0, 16777215.0, True),
     "ENKF_NOISE": (0.0, 1.0, True),
+    "TRIM_RATE": (0.0, 90.0, False), "TRIM_BRAKE": (0.0, 45.0, False), "TRIM_LIMIT": (0.0, 30.0, False),
+    "TRIM_TAU": (0.01, 10.0, False), "CAL_GYRO": (-100.0, 100.0, False), "CAL_PITCH": (-30.0, 30.0, False),
     "TILT_LIMIT": (5.0, 90.0, False), "TILT_RESUME": (0.5, 45.0, False), "HIL_TIMEOUT": (20.0, 60000.0, True),
     "TELEM_HZ": (0.0, 100.0, True), "ATT_HZ": (0.0, 50.0, True),
 }
@@ -457,6 +459,19 @@ def _damaged(defaults: dict[str, float], damage: str, rng: random.Random) -> byt
     return bytes(image)
 
 
+def _boot_with_image(elf, tmp_path, image: bytes) -> tuple[list[str], dict[str, float]]:
+    """Boot the firmware on this EEPROM image; its STATUSTEXTs at boot and its parameters."""
+    eeprom = tmp_path / "eeprom.bin"
+    eeprom.write_bytes(image)
+    link = SimLink(SimHarness(elf, eeprom=eeprom).start())
+    with link:
+        mav = Mav(link)
+        before: list = []
+        mav.wait_heartbeat(keep_others=before)
+        said = [m.text for m in before + mav.drain(0.3) if m.get_type() == "STATUSTEXT"]
+        return said, mav.read_params()
+
+
 EEPROM_CASES = [("good", None), ("magic", "bad magic"), ("count", "wrong version"), ("value_byte", "bad CRC"),
                 ("crc_byte", "bad CRC"), ("zeros", "bad magic"), ("nan_good_crc", "bad value"),
                 ("tilt_conflict_good_crc", "bad value"), ("newer_version_good_crc", "wrong version")]
@@ -465,15 +480,8 @@ EEPROM_CASES = [("good", None), ("magic", "bad magic"), ("count", "wrong version
 @pytest.mark.parametrize("damage,reason", EEPROM_CASES)
 def test_eeprom_image_is_loaded_or_defaults_restored_with_a_reason(sim_firmware, defaults, tmp_path, damage, reason):
     """test_hil_mode damages a saved image (a flipped value byte, the version, all 0xFF); these are the rest."""
-    eeprom = tmp_path / "eeprom.bin"
-    eeprom.write_bytes(_damaged(defaults, damage, random.Random(f"{SEED}{damage}")))
-    link = SimLink(SimHarness(sim_firmware, eeprom=eeprom).start())
-    with link:
-        mav = Mav(link)
-        before: list = []
-        mav.wait_heartbeat(keep_others=before)
-        said = [m.text for m in before + mav.drain(0.3) if m.get_type() == "STATUSTEXT"]
-        params = mav.read_params()
+    image = _damaged(defaults, damage, random.Random(f"{SEED}{damage}"))
+    said, params = _boot_with_image(sim_firmware, tmp_path, image)
     eeprom_said = [t for t in said if "EEPROM" in t]
     if reason is None:
         assert not eeprom_said and params["R_ANGLE"] == pytest.approx(0.5), (
@@ -481,3 +489,15 @@ def test_eeprom_image_is_loaded_or_defaults_restored_with_a_reason(sim_firmware,
         return
     assert any(reason in t and "defaults" in t for t in eeprom_said), f"{damage}: STATUSTEXT {said} lacks {reason!r}"
     assert params == defaults, f"{damage}: not the defaults: {params}"
+
+
+def test_an_older_eeprom_image_is_migrated(sim_firmware, defaults, tmp_path):
+    """A version 2 image (18 values: before the speed hold's and the calibration's parameters)
+    keeps its values; the newer parameters take their defaults; the boot says so."""
+    names = list(defaults)[:18]
+    values = [0.5 if name == "R_ANGLE" else defaults[name] for name in names]
+    said, params = _boot_with_image(sim_firmware, tmp_path, eeprom_image(values, version=2))
+    assert "EEPROM older image: migrated" in said, f"STATUSTEXT at boot: {said}"
+    assert params["R_ANGLE"] == pytest.approx(0.5), f"the image's R_ANGLE was not kept: {params['R_ANGLE']}"
+    newer = {k: v for k, v in params.items() if k not in names}
+    assert newer == {k: defaults[k] for k in newer} and "TRIM_RATE" in newer, f"newer parameters: {newer}"
