@@ -15,6 +15,7 @@ SERIES = {
     "pitch_deg/estimate": ("filter estimate", (255, 140, 0)),
     "pitch_deg/accel": ("accelerometer angle", (90, 160, 255)),
     "pitch_deg/attitude": ("ATTITUDE.pitch", (120, 220, 120)),
+    "pitch_deg/setpoint": ("setpoint (speed hold)", (220, 90, 220)),
     "rate_deg_s/gyro": ("gyro rate", (90, 160, 255)),
     "rate_deg_s/bias": ("bias estimate", (255, 140, 0)),
     "pwm/left": ("left", (255, 99, 71)),
@@ -39,7 +40,7 @@ SCALAR_FIELDS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
     "PLANT_TRUTH": (("pitch_deg/truth", "pitch", "deg"),),
     "BALANCE_STATE": (
         ("pitch_deg/estimate", "estimate", "deg"), ("pitch_deg/accel", "accel_angle", "deg"),
-        ("rate_deg_s/gyro", "gyro_rate", "deg"), ("rate_deg_s/bias", "bias", "deg"),
+        ("pitch_deg/setpoint", "setpoint", "deg"), ("rate_deg_s/gyro", "gyro_rate", "deg"), ("rate_deg_s/bias", "bias", "deg"),
         ("filter/variance_rad2", "uncertainty", None), ("filter/std_deg", "uncertainty", "std_deg"),
         ("pid/p", "p_term", None), ("pid/i", "i_term", None), ("pid/d", "d_term", None),
         ("pid/output", "output", None), ("firmware/step_us", "step_us", None),

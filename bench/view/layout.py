@@ -43,7 +43,7 @@ def log_static(recording: rr.RecordingStream) -> None:
 def default_blueprint() -> rrb.Blueprint:
     """The first layout: pitch and the loop's signals on the left, the robot and the firmware on the right."""
     signals = rrb.Vertical(
-        rrb.TimeSeriesView(origin="/pitch_deg", name="pitch (deg): truth, estimate, accelerometer"),
+        rrb.TimeSeriesView(origin="/pitch_deg", name="pitch (deg): truth, estimate, accelerometer, setpoint"),
         rrb.TimeSeriesView(origin="/rate_deg_s", name="gyro rate and bias (deg/s)"),
         rrb.TimeSeriesView(origin="/pwm", name="PWM left / right"),
         rrb.Tabs(rrb.TimeSeriesView(origin="/pid", name="PID terms (PWM units)"),
