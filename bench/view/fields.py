@@ -40,7 +40,8 @@ SCALAR_FIELDS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
     "PLANT_TRUTH": (("pitch_deg/truth", "pitch", "deg"),),
     "BALANCE_STATE": (
         ("pitch_deg/estimate", "estimate", "deg"), ("pitch_deg/accel", "accel_angle", "deg"),
-        ("pitch_deg/setpoint", "setpoint", "deg"), ("rate_deg_s/gyro", "gyro_rate", "deg"), ("rate_deg_s/bias", "bias", "deg"),
+        ("pitch_deg/setpoint", "setpoint", "deg"),
+        ("rate_deg_s/gyro", "gyro_rate", "deg"), ("rate_deg_s/bias", "bias", "deg"),
         ("filter/variance_rad2", "uncertainty", None), ("filter/std_deg", "uncertainty", "std_deg"),
         ("pid/p", "p_term", None), ("pid/i", "i_term", None), ("pid/d", "d_term", None),
         ("pid/output", "output", None), ("firmware/step_us", "step_us", None),
