@@ -2,7 +2,7 @@
 and PID, 60 s in every scenario with the robot on its wheels, seeds 1-5, on the real binary.
 
 Measured (`./dev test tests/closed_loop/test_balance_defaults.py -rP` prints each ride): peak
-speed 0.13-0.65 m/s against a top speed of 1.18 m/s; on flat ground at most 0.29 m from the
+speed 0.13-0.65 m/s against a top speed of 1.01 m/s; on flat ground at most 0.29 m from the
 start once the start and the push have settled (after 5 s); on the 2 deg slope the PWM that
 holds the robot reads as speed, so it creeps down, 0.85-1.24 m in 60 s, 1.1-1.2 cm/s over the
 last 10 s. The paper's controller (TRIM_RATE = 0) falls in these rides: test_seed_robot.py.
@@ -16,7 +16,7 @@ RIDE_S = 60.0
 SETTLED_S = 5.0             # the start and the default scenario's push at 3 s are over
 FLAT = ["default", "upright", "tilt_forward", "tilt_back", "enkf"]
 SEEDS = [1, 2, 3, 4, 5]
-PEAK_SPEED_M_S = 0.75       # 64 % of the top speed
+PEAK_SPEED_M_S = 0.75       # 74 % of the top speed
 DRIFT_M = 0.5               # flat ground, after SETTLED_S
 SLOPE_DRIFT_M = 2.0         # the 2 deg slope, after 60 s
 SLOPE_CREEP_M_S = 0.05      # the slope, mean speed over the last 10 s

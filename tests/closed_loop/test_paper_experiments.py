@@ -2,7 +2,8 @@
 
 The filter experiments hold the robot on a stand at 5 deg with the motors off (PID gains
 0), so the filter sees a steady tilt with the sensors' noise and offsets, as on the
-paper's bench. The figures docs/results.md quotes come from these tests (run with -s).
+paper's bench. Figure 4 rides the paper's controller (PAPER: the speed hold off). The
+figures docs/results.md quotes come from these tests (run with -s).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import pytest
 from bench.hil.filter_bench import MOTORS_OFF, convergence
 
 ROBOTS = ["seed", "hobby"]
+PAPER = {"TRIM_RATE": 0}    # the paper's controller: setpoint 0, no speed hold
 
 
 def _s(seconds: float | None) -> str:
@@ -28,7 +30,7 @@ def test_filter_off_oscillates_hard_where_the_filter_does_not(hil):
     """Figure 4: without the filter the accelerometer's noise drives the PWM from stop to stop."""
     flips = {}
     for filter_id in (0, 1):
-        log = hil("tilt_forward", duration_s=2.0, overrides={"FILTER": filter_id}).runner.log
+        log = hil("tilt_forward", duration_s=2.0, overrides={"FILTER": filter_id, **PAPER}).runner.log
         pwm = log.pwm_left
         flips[filter_id] = sum(1 for a, b in zip(pwm, pwm[1:]) if (a > 0) != (b > 0))
         if filter_id == 0:
