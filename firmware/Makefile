@@ -29,7 +29,9 @@ OBJCOPY := avr-objcopy
 SIZE    := avr-size
 
 ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_NANO -DARDUINO_ARCH_AVR
-COMMON     := $(ARCH_FLAGS) -Os -g -flto -ffunction-sections -fdata-sections -MMD -MP \
+# -mcall-prologues: functions save and restore registers through one shared routine,
+# less flash for a few cycles per call (docs/performance.md has both).
+COMMON     := $(ARCH_FLAGS) -Os -mcall-prologues -g -flto -ffunction-sections -fdata-sections -MMD -MP \
               -I$(CORE_DIR) -I$(VARIANT_DIR) -I$(WIRE_DIR) -I$(WIRE_DIR)/utility
 # WString.cpp needs DECIMAL_DIG, which avr-libc's float.h lacks.
 ARDUINO_FLAGS := $(COMMON) -w -DDECIMAL_DIG=__DECIMAL_DIG__
@@ -37,7 +39,7 @@ APP_FLAGS     := $(COMMON) -Wall -Wextra -Werror -DBALANCEBOT_BAUD=$(BAUD)UL \
                  -I$(CURDIR)/src -I$(CURDIR)/core -isystem $(MAVLINK_DIR)
 CFLAGS_C   := -std=gnu11
 CFLAGS_CXX := -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
-LDFLAGS    := $(ARCH_FLAGS) -Os -flto -fuse-linker-plugin -Wl,--gc-sections
+LDFLAGS    := $(ARCH_FLAGS) -Os -mcall-prologues -flto -fuse-linker-plugin -Wl,--gc-sections
 
 ARDUINO_SRC := $(wildcard $(CORE_DIR)/*.c) $(wildcard $(CORE_DIR)/*.cpp) \
                $(WIRE_DIR)/Wire.cpp $(WIRE_DIR)/utility/twi.c

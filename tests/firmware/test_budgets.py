@@ -15,7 +15,7 @@ CPU_HZ = 16_000_000
 PERIOD_CYCLES = CPU_HZ // 100          # the 10 ms control period
 SEED_KF_BUDGET = 28_000                # 17.5 % of the period: filter, PID, speed hold, link, telemetry
 ENKF16_BUDGET = 64_000                 # 40 % of the period
-FLASH_BUDGET = 29 * 1024               # of the 30 KB the old Nano bootloader leaves: 1 KB to spare
+FLASH_BUDGET = 28 * 1024               # of the 30 KB the old Nano bootloader leaves: 2 KB to spare
 STATIC_RAM_BUDGET = 1400               # data + bss, of 2048
 STACK_FREE_MIN = 150                   # bytes never touched, worst case
 STEPS = 200
@@ -24,7 +24,7 @@ STEPS = 200
 # Worst busy cycles per step measured with this firmware (the budget table in docs/performance.md),
 # plus 5 % (runs differ by some hundreds of cycles with the link's timing): a regression guard
 # that fails when a change makes a step more expensive.
-MEASURED_CEILING = {"none": 21_900, "seed-kf": 26_400, "textbook-kf": 26_500, "enkf16": 61_600}
+MEASURED_CEILING = {"none": 22_100, "seed-kf": 26_500, "textbook-kf": 26_650, "enkf16": 61_800}
 CASES = [
     ("none", {"FILTER": 0}, SEED_KF_BUDGET),
     ("seed-kf", {"FILTER": 1}, SEED_KF_BUDGET),
