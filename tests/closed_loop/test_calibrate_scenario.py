@@ -7,7 +7,10 @@ import math
 import statistics
 from pathlib import Path
 
+import pytest
+
 from bench.hil.replay import replay_into
+from bench.hil.runner import RideError
 
 
 def _offset_deg(ride) -> float:
@@ -37,3 +40,12 @@ def test_a_calibrated_ride_replays_bit_exact(hil, firmware):
     assert report.steps == report.compared == ride.summary.steps, (
         f"{report.compared} of {report.steps} steps compared, the ride had {ride.summary.steps}")
     assert report.passed and all(d["max_abs"] == 0 for d in report.fields.values()), f"{report.first_divergence}"
+
+
+def test_a_failed_calibration_stops_the_ride_with_the_firmwares_reason(hil, tmp_path):
+    """Twenty times the sensors' noise spreads the accelerometer angle over more than the 2 deg
+    a still robot shows: the firmware answers FAILED, and the ride does not start."""
+    scenario = tmp_path / "noisy_calibration.toml"
+    scenario.write_text("duration_s = 1.0\n[imu]\nnoise_scale = 20.0\n[calibrate]\nhold_s = 1.5\n")
+    with pytest.raises(RideError, match=r"calibration failed \(MAV_RESULT 4\): calibration failed: the robot moved"):
+        hil(str(scenario))
