@@ -7,6 +7,8 @@
         With --view, --serve or --rrd OUT.rrd the ride is also shown in rerun (the same tlog).
     bench boot [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--json]
         open the link, wait for the firmware's HEARTBEAT, read its parameters, print both.
+    bench calibrate [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--gyro-only | --level-only] [--json]
+        the IMU calibration on the robot (MAV_CMD_PREFLIGHT_CALIBRATION): gyro offset, level trim.
     bench view [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--record FILE.tlog]
                [--view | --serve | --rrd OUT.rrd] [--duration S] [--web-port N] [--grpc-port N]
         live telemetry into rerun, every frame recorded to a tlog, until Ctrl-C or --duration.
@@ -24,11 +26,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli import boot, perf, replay, ride, view
+from bench.cli import boot, calibrate, perf, replay, ride, view
 from bench.cli.common import EXIT_ERROR, BenchParser
 from bench.errors import BenchError
 
-SUBCOMMANDS = (ride, boot, view, replay, perf)
+SUBCOMMANDS = (ride, boot, calibrate, view, replay, perf)
 
 
 def build_parser() -> argparse.ArgumentParser:
