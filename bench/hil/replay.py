@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import protocol
 from bench.errors import BenchError
 from bench.hil.runner import boot_hil, step_replies
 from bench.mavlink.mav import FIRMWARE_SYSTEM_ID, Mav
@@ -28,8 +29,6 @@ STATE_FIELDS = ("estimate", "bias", "uncertainty", "accel_angle", "gyro_rate", "
 ACTUATOR_FIELDS = ("pwm_left", "pwm_right", "flags")
 NOMINAL_DT_BAND = 0.05      # the firmware's normal mode uses LOOP_MS as dt within 5 % of it
 REPLY_TIMEOUT_S = 2.0
-MAV_CMD_DO_SET_MODE = 176   # MAVLink common
-MAV_MODE_FLAG_HIL = 32      # MAV_MODE_FLAG_HIL_ENABLED
 
 
 def json_number(value: float) -> float | str:
@@ -99,7 +98,9 @@ def _sample_of(msg) -> tuple[int, tuple[int, int, int], tuple[int, int, int]]:
 
 def _enters_hil(msg) -> bool:
     """A bench's MAV_CMD_DO_SET_MODE with the HIL flag: a ride (re)starts after it."""
-    return msg.command == MAV_CMD_DO_SET_MODE and math.isfinite(msg.param1) and int(msg.param1) & MAV_MODE_FLAG_HIL != 0
+    d = protocol.dialect()
+    return (msg.command == d.MAV_CMD_DO_SET_MODE and math.isfinite(msg.param1)
+            and int(msg.param1) & d.MAV_MODE_FLAG_HIL_ENABLED != 0)
 
 
 def read_recording(path: Path) -> Recording:

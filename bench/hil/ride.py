@@ -82,12 +82,11 @@ def plant_for(spec: RideSpec, scenario: Scenario):
     return model
 
 
-def stand_plant_for(spec: RideSpec, scenario: Scenario):
-    """The robot held on the stand at the scenario's calibration angle, with the ride's IMU (same seed)."""
+def stand_plant_for(ride_plant, spec: RideSpec, scenario: Scenario):
+    """The ride's robot held on the stand at the scenario's calibration angle, with the ride's IMU (same seed)."""
     import plant
 
-    model = plant.Plant(plant.load_robot(spec.robot), spec.seed, contact="stand",
-                        imu_noise_scale=scenario.noise_scale)
+    model = plant.Plant(ride_plant.robot, spec.seed, contact="stand", imu_noise_scale=scenario.noise_scale)
     model.reset(plant.InitialState(pitch_rad=math.radians(scenario.calibrate.stand_deg)))
     return model
 
@@ -136,7 +135,7 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
                 params = runner.boot({**scenario.params, **spec.overrides})
                 if scenario.calibrate is not None:
                     cal = scenario.calibrate
-                    runner.calibrate(stand_plant_for(spec, scenario), gyro=cal.gyro, level=cal.level,
+                    runner.calibrate(stand_plant_for(model, spec, scenario), gyro=cal.gyro, level=cal.level,
                                      hold_s=cal.hold_s)
                     params = runner.mav.read_params(keep_others=runner.telemetry)
                 if isinstance(link, FaultyLink):

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from bench.hil.filter_bench import MOTORS_OFF, SCENARIO, convergence
 from bench.hil.ride import RideSpec, run_ride
+from bench.tools.results import cell
 
 
 @dataclass(frozen=True)
@@ -39,10 +40,6 @@ HEADER = ("| FILTER | estimate noise (deg) | accel noise (deg) | noise cut | x b
           "| worst step (cycles) |\n|---|---:|---:|---:|---:|---:|---:|---:|")
 
 
-def _cell(value, digits: int = 2) -> str:
-    return "-" if value is None else f"{value:.{digits}f}"
-
-
 def row(case: Case, summary, log) -> str:
     """One table row: a filter-bench ride's noise, cut, distance to the bound, convergence and cycles."""
     fig5 = convergence(log)
@@ -50,8 +47,8 @@ def row(case: Case, summary, log) -> str:
     cut = accel / est if est else None
     over = est / bound if est is not None and bound else None
     cycles = "-" if summary.max_step_cycles is None else f"{summary.max_step_cycles:,}"
-    return (f"| {case.label} | {_cell(est, 3)} | {_cell(accel, 3)} | {_cell(cut, 1)}x | {_cell(over, 2)} "
-            f"| {_cell(fig5.t63_s)} | {_cell(fig5.settle_s)} | {cycles} |")
+    return (f"| {case.label} | {cell(est, 3)} | {cell(accel, 3)} | {cell(cut, 1)}x | {cell(over, 2)} "
+            f"| {cell(fig5.t63_s)} | {cell(fig5.settle_s)} | {cycles} |")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
             ride = run_ride(spec)
             bound = ride.summary.est_bound_deg
             print(row(case, ride.summary, ride.runner.log), flush=True)
-    print(f"\nbound: {_cell(bound, 3)} deg, the steady-state optimal filter for {args.robot}'s sensor noise "
+    print(f"\nbound: {cell(bound, 3)} deg, the steady-state optimal filter for {args.robot}'s sensor noise "
           f"(python -m bench.tools.filters --robot {args.robot} --seed {args.seed})")
     return 0
 

@@ -22,16 +22,17 @@ HEADER = ("| scenario | controller | filter | balanced | max pitch (deg) | settl
           "| real-time factor |\n|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
 
 
-def _cell(value, digits: int = 2) -> str:
+def cell(value, digits: int = 2) -> str:
+    """A table cell: value to digits places, "-" for None."""
     return "-" if value is None else f"{value:.{digits}f}"
 
 
 def row(name: str, controller: str, summary) -> str:
     """One table row of a ride's summary."""
     balanced = "yes" if summary.balanced else f"no, fell at {summary.fell_at_s:.2f} s"
-    return (f"| {name} | {controller} | {summary.filter} | {balanced} | {_cell(summary.max_abs_pitch_deg, 1)} "
-            f"| {_cell(summary.settle_time_s)} | {_cell(summary.est_rms_deg)} | {_cell(summary.accel_rms_deg)} "
-            f"| {_cell(summary.est_std_deg, 3)} | {_cell(summary.est_bound_deg, 3)} "
+    return (f"| {name} | {controller} | {summary.filter} | {balanced} | {cell(summary.max_abs_pitch_deg, 1)} "
+            f"| {cell(summary.settle_time_s)} | {cell(summary.est_rms_deg)} | {cell(summary.accel_rms_deg)} "
+            f"| {cell(summary.est_std_deg, 3)} | {cell(summary.est_bound_deg, 3)} "
             f"| {summary.final_x_m:+.2f} | {summary.max_abs_speed_m_s:.2f} | {summary.realtime_factor:.1f} |")
 
 
