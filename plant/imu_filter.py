@@ -115,7 +115,7 @@ class ChipFilters:
         self.gyro = GyroFilter(robot)
         self.accel = AccelFilter(robot, self.gyro.tick_s)
         self._tick = 0
-        self._time_s = 0.0
+        self._clock = TickClock()
         self._last: tuple[list[float], list[float]] | None = None
 
     def advance(self, dt_s: float, accel, gyro) -> tuple[list[float], list[float]]:
@@ -124,20 +124,52 @@ class ChipFilters:
         if self._last is None or dt_s <= 0:
             self._last = (accel, gyro)
             return list(self.accel.start(accel)), list(self.gyro.start(gyro))
-        start_s = self._time_s
-        self._time_s += dt_s
-        accel0, gyro0 = self._last
         tick_s = self.gyro.tick_s
+        start_ticks = self._clock.ticks
+        self._clock.advance(dt_s / tick_s)
+        accel0, gyro0 = self._last
         accel_slope = [(new - old) / dt_s for new, old in zip(accel, accel0)]
         gyro_slope = [(new - old) / dt_s for new, old in zip(gyro, gyro0)]
-        while (self._tick + 1) * tick_s <= self._time_s + 1e-12:
+        while self._tick < self._clock.whole:
             self._tick += 1
-            end_s = self._tick * tick_s - start_s                 # this tick's end, from the period's start
+            end_s = (self._tick - start_ticks) * tick_s           # this tick's end, from the period's start
             middle_s = end_s - 0.5 * tick_s                        # the accelerometer averages over the tick
             self.gyro.step([v + k * end_s for v, k in zip(gyro0, gyro_slope)], self._tick)
             self.accel.step([v + k * middle_s for v, k in zip(accel0, accel_slope)], self._tick)
         self._last = (accel, gyro)
         return list(self.accel.output), list(self.gyro.output)
+
+
+class TickClock:
+    """Time in internal ticks, exact for steps of whole ticks and never drifting for others.
+
+    Summing dt_s in seconds drifts (0.01 s is not a binary fraction): after 48 s of 10 ms
+    steps the sum falls 1e-12 s short of a tick boundary, and from then on every read would
+    miss the tick at its own instant and return a sample one output period old. Whole ticks
+    are counted as an integer; the rest of a step, if any, is kept as a fraction in [0, 1).
+    """
+
+    WHOLE_TOLERANCE = 1e-9    # of a tick: a step this close to a whole number of ticks is one
+
+    def __init__(self) -> None:
+        self.whole = 0
+        self.fraction = 0.0
+
+    @property
+    def ticks(self) -> float:
+        """The time in ticks (whole plus fraction)."""
+        return self.whole + self.fraction
+
+    def advance(self, step_ticks: float) -> None:
+        """Move on by step_ticks (>= 0)."""
+        nearest = round(step_ticks)
+        if abs(step_ticks - nearest) <= self.WHOLE_TOLERANCE * max(1.0, step_ticks):
+            self.whole += nearest
+            return
+        self.fraction += step_ticks
+        carried = math.floor(self.fraction + self.WHOLE_TOLERANCE)
+        self.whole += carried
+        self.fraction = max(self.fraction - carried, 0.0)
 
 
 def _ticks(ratio: float, chip: str) -> int:

@@ -110,3 +110,23 @@ def test_a_read_between_output_samples_returns_the_last_one(seed_robot):
     reads = [filters.advance(TICK_S, [0, 0, 0], [float(k), 0, 0])[1][0] for k in range(1, 31)]
     changes = [k + 1 for k in range(1, 30) if reads[k] != reads[k - 1]]
     assert changes == [10, 20, 30], f"the gyro register changed after ticks {changes}, expected every 10"
+
+
+@pytest.mark.parametrize("step_s", [0.01, 0.0073], ids=["10ms", "7.3ms"])
+def test_a_read_at_an_output_instant_gets_that_instants_sample_however_long_the_ride(seed_robot, step_s):
+    """The accelerometer's register at a read on an output instant holds the mean of the period
+    that just ended, after 300 s of steps as in the first second (the internal clock must not
+    drift: summing 0.01 s in seconds misses a tick boundary after 48 s)."""
+    filters = ChipFilters(seed_robot)
+    filters.advance(0.0, [0, 0, 0], [0, 0, 0])
+    period_s = 1.0 / seed_robot.accel_output_rate_hz
+    steps = round(300.0 / step_s)
+    late = []
+    for k in range(1, steps + 1):
+        time_s = k * step_s
+        accel, _ = filters.advance(step_s, [time_s, 0, 0], [0, 0, 0])    # a ramp: the signal is the time
+        on_instant = abs(time_s / period_s - round(time_s / period_s)) < 1e-6
+        if on_instant and abs(accel[0] - (time_s - period_s / 2)) > 1e-6:
+            late.append(round(time_s, 4))
+    assert not late, (f"{step_s * 1e3:g} ms steps: at {len(late)} output instants, first at {late[0]} s, the read "
+                      f"was not the mean of the period just ended")
