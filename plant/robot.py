@@ -97,6 +97,11 @@ class Robot:
         return back_emf / self.motor_resistance_ohm + self.gearbox_viscous_friction_nm_s_per_rad
 
     @property
+    def total_mass_kg(self) -> float:
+        """Chassis plus both wheels."""
+        return self.chassis_mass_kg + 2 * self.wheel_mass_kg
+
+    @property
     def stall_torque_nm(self) -> float:
         """Wheel torque of one motor at standstill and full supply voltage."""
         return self.gear_ratio * self.motor_kt_nm_per_a * self.supply_voltage_v / self.motor_resistance_ohm

@@ -63,8 +63,8 @@ def cmd_ride(args: argparse.Namespace) -> int:
     view = _ride_view(args, record)
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
-                    overrides=dict(args.set or []), seed=args.seed, record=record, link_faults=_link_faults(args),
-                    spin_s=args.spin_us * 1e-6,
+                    overrides=dict(args.set or []), paper=args.paper, seed=args.seed, record=record,
+                    link_faults=_link_faults(args), spin_s=args.spin_us * 1e-6,
                     taps=(view.tap,) if view is not None else ())
     progress = _progress_bar if sys.stderr.isatty() and not args.json else None
     with view or contextlib.nullcontext():
@@ -140,6 +140,8 @@ def add_parser(sub) -> None:
     ride.add_argument("--duration", type=_duration, help="simulated seconds (default: the scenario's, else 10)")
     ride.add_argument("--set", action="append", type=parse_set, metavar="NAME=VALUE",
                       help="firmware parameter for this ride (repeatable; wins over the scenario's)")
+    ride.add_argument("--paper", action="store_true",
+                      help="the paper's filter and PID, no speed hold (under the scenario's params and --set)")
     ride.add_argument("--seed", type=_seed, default=1, help="seed of the plant's noise (default: 1)")
     ride.add_argument("--fault", action="append", type=_parse_fault, metavar="NAME=VALUE",
                       help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.hil.bound import BoundError, robot_bound
+from bench.hil.paper import PAPER
 from bench.hil.runner import (
     FAULTY_REPLY_TIMEOUT_S,
     LockstepRunner,
@@ -48,6 +49,7 @@ class RideSpec:
     scenario: str = "default"
     duration_s: float | None = None
     overrides: dict[str, float] = field(default_factory=dict)
+    paper: bool = False         # the paper's filter and PID (bench.hil.paper) under the scenario's params
     seed: int = 1
     record: Path | None = None
     taps: tuple = ()            # extra frame taps (a viewer): (direction, frame) -> None, never blocking
@@ -63,6 +65,11 @@ class Ride:
     summary: RideSummary
     runner: LockstepRunner
     scenario: Scenario
+
+
+def ride_params(spec: RideSpec, scenario: Scenario) -> dict[str, float]:
+    """The parameters a ride sets: the paper's if asked, then the scenario's, then the overrides."""
+    return {**(PAPER if spec.paper else {}), **scenario.params, **spec.overrides}
 
 
 def plant_for(spec: RideSpec, scenario: Scenario):
@@ -132,7 +139,7 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
                 link = FaultyLink(link, faults).disarm()    # the faults start with the first step
             runner = LockstepRunner(Mav(link), model, recorder=recorder, taps=spec.taps)
             try:
-                params = runner.boot({**scenario.params, **spec.overrides})
+                params = runner.boot(ride_params(spec, scenario))
                 if scenario.calibrate is not None:
                     cal = scenario.calibrate
                     runner.calibrate(stand_plant_for(model, spec, scenario), gyro=cal.gyro, level=cal.level,

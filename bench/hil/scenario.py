@@ -7,10 +7,10 @@ A scenario says how a ride starts and what happens during it:
     [initial]                    # optional: plant.InitialState fields in their units,
     pitch_deg = 5.0              #   angles also accepted in deg (pitch_deg, yaw_deg)
     speed_m_s = 0.0
-    [[push]]                     # any number: a horizontal force on the chassis
-    at_s = 4.0
-    force_n = 40.0
-    duration_s = 0.1
+    [[push]]                     # any number: a horizontal force on the chassis, given
+    at_s = 4.0                   #   either as force_n (N) or as speed_change_m_s (the robot's
+    speed_change_m_s = 0.15      #   whole mass times this speed change, spread over duration_s,
+    duration_s = 0.1             #   so one scenario pushes a heavy and a light robot alike)
     height_m = 0.5               # optional, above the axle (default: the chassis COM)
     [[sensor_fault]]             # any number: "accel"/"gyro", "stuck"/"offset"/"dropout"
     sensor = "gyro"
@@ -53,7 +53,7 @@ _CALIBRATE_KEYS = {"stand_deg", "hold_s", "gyro", "level"}
 CALIBRATION_S = 1.0          # the firmware averages 100 samples at 100 Hz (firmware/core/calibration.h)
 _INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw_rad", "yaw_deg",
                  "yaw_rate_rad_s", "x_m", "y_m"}
-_PUSH_KEYS = {"at_s", "force_n", "duration_s", "height_m"}
+_PUSH_KEYS = {"at_s", "force_n", "speed_change_m_s", "duration_s", "height_m"}
 _FAULT_KEYS = {"sensor", "kind", "t0_s", "t1_s", "offset_counts"}
 CONTACTS = ("rolling", "penalty", "stand")
 MIN_DURATION_S = 0.01        # one control step at the firmware's default LOOP_MS (10 ms)
@@ -69,12 +69,23 @@ class ScenarioError(BenchError):
 
 @dataclass(frozen=True)
 class Push:
-    """A horizontal force on the chassis, along its heading, for duration_s from at_s."""
+    """A horizontal force on the chassis, along its heading, for duration_s from at_s.
+
+    The force is force_n, or, with speed_change_m_s, the robot's whole mass times that
+    speed change over duration_s (the impulse that would change a free robot's speed by it).
+    """
 
     at_s: float
-    force_n: float
     duration_s: float
+    force_n: float | None = None
+    speed_change_m_s: float | None = None
     height_m: float | None = None
+
+    def force_on(self, robot) -> float:
+        """The push's force in N on this robot."""
+        if self.force_n is not None:
+            return self.force_n
+        return robot.total_mass_kg * self.speed_change_m_s / self.duration_s
 
 
 @dataclass(frozen=True)
@@ -128,7 +139,7 @@ class Scenario:
     def apply(self, plant) -> None:
         """Register the pushes and sensor faults with a plant."""
         for push in self.pushes:
-            plant.add_push(push.at_s, push.force_n, push.duration_s, push.height_m)
+            plant.add_push(push.at_s, push.force_on(plant.robot), push.duration_s, push.height_m)
         for fault in self.faults:
             plant.add_sensor_fault(fault.sensor, fault.kind, fault.t0_s, fault.t1_s, fault.offset_counts)
 
@@ -200,8 +211,11 @@ def _pushes(where: str, tables: list) -> tuple[Push, ...]:
     pushes = []
     for i, table in enumerate(tables):
         here = f"{where} [[push]] #{i + 1}"
-        _check_keys(here, table, _PUSH_KEYS, {"at_s", "force_n", "duration_s"})
+        _check_keys(here, table, _PUSH_KEYS, {"at_s", "duration_s"})
         values = {k: _number(here, k, v) for k, v in table.items()}
+        if ("force_n" in values) == ("speed_change_m_s" in values):
+            raise ScenarioError(f"{here}: give exactly one of force_n (N) and speed_change_m_s (m/s, "
+                                f"scaled by the robot's mass)")
         if values["duration_s"] <= 0:
             raise ScenarioError(
                 f"{here}: duration_s must be > 0 (seconds the force lasts), got {values['duration_s']!r}"

@@ -149,7 +149,7 @@ def _recording_dir(nodeid: str) -> Path:
 @pytest.fixture
 def hil(request, bench_target: BenchTarget, firmware: Path | None):
     """Run rides: hil(scenario="default", robot="seed", duration_s=None, overrides=None, seed=1,
-    **more) -> Ride; `more` are other RideSpec fields (link_faults, reply_timeout_s)."""
+    **more) -> Ride; `more` are other RideSpec fields (paper, link_faults, reply_timeout_s)."""
     from bench.hil.ride import RideSpec, run_ride
 
     folder = _recording_dir(request.node.nodeid)

@@ -1,11 +1,12 @@
 """The filter table of docs/results.md: every filter on the paper's filter bench, against the bound.
 
-    ./dev filters   (python -m bench.tools.filters) [--firmware ELF] [--robot NAME] [--seed N]
+    ./dev filters   (python -m bench.tools.filters) [--firmware ELF] [--robot NAME] [--seed N] [--paper]
 
 One stand ride per filter (the robot held at 5 deg, motors off): the noise of the estimate
 after the warm-up against the accelerometer's (the cut) and against the optimal 2-state
 filter for the robot's true noise (bench.hil.bound), the Figure 5 convergence and the
-firmware's worst step in cycles.
+firmware's worst step in cycles. --paper rides the paper's Q and R (bench.hil.paper) instead of
+the firmware's defaults.
 """
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from bench.hil.filter_bench import MOTORS_OFF, SCENARIO, convergence
+from bench.hil.paper import PAPER_FILTER
 from bench.hil.ride import RideSpec, run_ride
 from bench.tools.results import cell
 
@@ -57,18 +59,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--firmware", type=Path)
     parser.add_argument("--robot", default="seed")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--paper", action="store_true", help="the paper's Q and R instead of the defaults")
     args = parser.parse_args(argv)
+    tuning = PAPER_FILTER if args.paper else {}
     print(HEADER)
     bound = None
     with tempfile.TemporaryDirectory() as tmp:
         for i, case in enumerate(CASES):
             spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=SCENARIO, seed=args.seed,
-                            overrides={**MOTORS_OFF, **case.params}, record=Path(tmp) / f"{i}.tlog")
+                            overrides={**tuning, **MOTORS_OFF, **case.params}, record=Path(tmp) / f"{i}.tlog")
             ride = run_ride(spec)
             bound = ride.summary.est_bound_deg
             print(row(case, ride.summary, ride.runner.log), flush=True)
     print(f"\nbound: {cell(bound, 3)} deg, the steady-state optimal filter for {args.robot}'s sensor noise "
-          f"(python -m bench.tools.filters --robot {args.robot} --seed {args.seed})")
+          f"(python -m bench.tools.filters --robot {args.robot} --seed {args.seed}{' --paper' * args.paper})")
     return 0
 
 

@@ -26,7 +26,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.hil.ride import RideSpec, plant_for
+from bench.hil.ride import RideSpec, plant_for, ride_params
 from bench.hil.runner import LockstepRunner, Recorder, boot_hil, step_replies
 from bench.hil.scenario import load_scenario
 from bench.link import DEFAULT_BAUD
@@ -138,7 +138,7 @@ def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPl
     try:
         with open_target("sim", baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
             runner = LockstepRunner(Mav(link), plant, recorder=recorder)
-            params = runner.boot({**scenario.params, **spec.overrides})
+            params = runner.boot(ride_params(spec, scenario))
             meter = _LinkMeter(link)
             runner.run(duration_s)
             steps = len(plant.pwm)

@@ -3,8 +3,8 @@ and by the default firmware, side by side, as a markdown table.
 
     ./dev results   (python -m bench.tools.results) [--firmware ELF] [--robot NAME] [--seed N] [--duration S]
 
-"paper" is the firmware with the speed hold off (TRIM_RATE = 0: the paper's filter and PID
-verbatim), "default" the firmware as it ships.
+"paper" is the paper's filter and PID verbatim with the speed hold off (bench.hil.paper),
+"default" the firmware as it ships.
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 from bench.hil.ride import RideSpec, run_ride
 from bench.hil.scenario import list_scenarios
 
-CONTROLLERS = {"paper": {"TRIM_RATE": 0}, "default": {}}
+CONTROLLERS = {"paper": True, "default": False}    # name: ride with the paper's parameters
 HEADER = ("| scenario | controller | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) "
           "| accel rms (deg) | estimate error std (deg) | bound at rest (deg) | drift (m) | max speed (m/s) "
           "| real-time factor |\n|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
@@ -47,9 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER)
     with tempfile.TemporaryDirectory() as tmp:
         for name in list_scenarios():
-            for controller, overrides in CONTROLLERS.items():
+            for controller, paper in CONTROLLERS.items():
                 spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=name, seed=args.seed,
-                                duration_s=args.duration, overrides=overrides,
+                                duration_s=args.duration, paper=paper,
                                 record=Path(tmp) / f"{name}-{controller}.tlog")
                 print(row(name, controller, run_ride(spec).summary), flush=True)
     return 0

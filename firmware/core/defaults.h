@@ -1,4 +1,6 @@
-/* defaults.h - the paper's tuning (Prasetio & Kurniawan 2015) and bench defaults.
+/* defaults.h - the firmware's defaults: the paper's tuning (Prasetio & Kurniawan 2015) where
+ * it holds, measured values where the bench found better ones (docs/results.md), and bench defaults.
+ * bench/hil/paper.py restores the paper's configuration.
  *
  * Units: every angle inside the filters and the PID is in RADIANS.  The paper
  * does not state units for its gains; we use them with the error in rad, so the
@@ -8,7 +10,7 @@
 #define DEFAULTS_H
 
 #define DEFAULT_Q_ANGLE     0.001f    /* rad^2/s, angle process noise (variance per second) */
-#define DEFAULT_Q_GYRO      0.05f     /* rad^2/s^3, gyro-bias random walk (variance per second) */
+#define DEFAULT_Q_GYRO      1e-5f     /* rad^2/s^3, gyro-bias random walk (variance per second); paper 0.05 */
 #define DEFAULT_R_ANGLE     0.03f     /* rad^2, accelerometer-angle measurement variance */
 #define DEFAULT_PID_P       1790.005f /* pwm per rad of error */
 #define DEFAULT_PID_I       0.129f    /* pwm per (rad * step) of error sum */

@@ -22,6 +22,8 @@ def test_degrees_become_the_plants_radians():
 @pytest.mark.parametrize("text,expected", [
     ("[[push]]\nat_s = 1.0\nforce_n = 5.0\n", "missing 'duration_s'"),
     ("[[push]]\nat_s = 1.0\nforce_n = 5.0\nduration_s = 0.1\nspeed = 3\n", "unknown key 'speed'"),
+    ("[[push]]\nat_s = 1.0\nduration_s = 0.1\n", "exactly one of force_n"),
+    ("[[push]]\nat_s = 1.0\nforce_n = 5.0\nspeed_change_m_s = 0.1\nduration_s = 0.1\n", "exactly one of force_n"),
     ("[initial]\npitch_deg = nan\n", "finite number"),
     ("[ground]\ncontact = \"ice\"\n", "contact 'ice'"),
     ("duration_s = [\n", "bad.toml"),
@@ -50,3 +52,19 @@ def test_a_calibration_table_is_read_with_its_defaults(tmp_path):
     cal = load_scenario(str(path)).calibrate
     assert (cal.stand_deg, cal.hold_s, cal.gyro, cal.level) == (2.5, 2.0, True, True), f"{cal}"
     assert load_scenario("upright").calibrate is None, "a scenario without [calibrate] does not calibrate"
+
+
+def test_a_speed_change_push_scales_with_the_robots_mass(tmp_path):
+    from plant.robot import load_robot
+
+    path = tmp_path / "nudge.toml"
+    path.write_text("[[push]]\nat_s = 1.0\nspeed_change_m_s = 0.2\nduration_s = 0.1\n")
+    push = load_scenario(path).pushes[0]
+    for name in ("seed", "hobby"):
+        robot = load_robot(name)
+        impulse_n_s = push.force_on(robot) * push.duration_s
+        assert impulse_n_s == pytest.approx(0.2 * robot.total_mass_kg), (
+            f"{name}: impulse {impulse_n_s} N s, expected the mass {robot.total_mass_kg} kg times 0.2 m/s")
+    path.write_text("[[push]]\nat_s = 1.0\nforce_n = 5.0\nduration_s = 0.1\n")
+    fixed = load_scenario(path).pushes[0]
+    assert fixed.force_on(load_robot("hobby")) == 5.0, "force_n must be used as given, whatever the robot"

@@ -1,8 +1,9 @@
 """The paper's experiments (Prasetio & Kurniawan 2015, Figures 4-8) on the real firmware and the plant.
 
-The filter experiments hold the robot on a stand at 5 deg with the motors off (PID gains
-0), so the filter sees a steady tilt with the sensors' noise and offsets, as on the
-paper's bench. Figure 4 rides the paper's controller (PAPER: the speed hold off). The
+Every experiment runs the paper's configuration (bench.hil.paper). The filter experiments
+hold the robot on a stand at 5 deg with the motors off (PID gains 0), so the filter sees a
+steady tilt with the sensors' noise and offsets, as on the paper's bench (STAND: the
+paper's Q and R, motors off). Figure 4 rides the paper's controller. The
 figures docs/results.md quotes come from these tests (run with -s).
 """
 from __future__ import annotations
@@ -13,9 +14,10 @@ import statistics
 import pytest
 
 from bench.hil.filter_bench import MOTORS_OFF, convergence
+from bench.hil.paper import PAPER, PAPER_FILTER
 
 ROBOTS = ["seed", "hobby"]
-PAPER = {"TRIM_RATE": 0}    # the paper's controller: setpoint 0, no speed hold
+STAND = {**PAPER_FILTER, **MOTORS_OFF}    # the paper's filter bench
 
 
 def _s(seconds: float | None) -> str:
@@ -30,7 +32,7 @@ def test_filter_off_oscillates_hard_where_the_filter_does_not(hil):
     """Figure 4: without the filter the accelerometer's noise drives the PWM from stop to stop."""
     flips = {}
     for filter_id in (0, 1):
-        log = hil("tilt_forward", duration_s=2.0, overrides={"FILTER": filter_id, **PAPER}).runner.log
+        log = hil("tilt_forward", duration_s=2.0, overrides={**PAPER, "FILTER": filter_id}).runner.log
         pwm = log.pwm_left
         flips[filter_id] = sum(1 for a, b in zip(pwm, pwm[1:]) if (a > 0) != (b > 0))
         if filter_id == 0:
@@ -44,7 +46,7 @@ def test_filter_off_oscillates_hard_where_the_filter_does_not(hil):
 @pytest.mark.parametrize("filter_id", [1, 2, 3], ids=["seed-kf", "enkf", "textbook-kf"])
 def test_estimate_converges_from_its_zero_start(hil, filter_id):
     """Figure 5: the estimate starts at 0 and reaches the (accelerometer-offset) tilt within 3 s."""
-    fig5 = convergence(hil("stand", overrides={"FILTER": filter_id, **MOTORS_OFF}).runner.log)
+    fig5 = convergence(hil("stand", overrides={**STAND, "FILTER": filter_id}).runner.log)
     print(f"\nFILTER {filter_id}: t63 {fig5.t63_s:.2f} s, overshoot {fig5.overshoot_deg:.2f} deg, "
           f"settled (0.5 deg) at {_s(fig5.settle_s)}, final {fig5.final_deg:.2f} deg on a 5 deg stand")
     assert fig5.t63_s is not None and 0.15 <= fig5.t63_s <= 0.8, (
@@ -55,7 +57,7 @@ def test_estimate_converges_from_its_zero_start(hil, filter_id):
 
 def test_r_angle_slows_convergence_and_raises_overshoot(hil):
     """Figures 6-7: R_ANGLE weighs the accelerometer; a larger R trusts the biased gyro longer."""
-    results = {r: convergence(hil("stand", overrides={"FILTER": 1, "R_ANGLE": r, **MOTORS_OFF}).runner.log)
+    results = {r: convergence(hil("stand", overrides={**STAND, "FILTER": 1, "R_ANGLE": r}).runner.log)
                for r in (0.003, 0.03, 0.3)}
     for r, fig in results.items():
         print(f"\nR_ANGLE {r}: t63 {_s(fig.t63_s)}, overshoot {fig.overshoot_deg:.2f} deg, settle {_s(fig.settle_s)}")
@@ -67,7 +69,7 @@ def test_r_angle_slows_convergence_and_raises_overshoot(hil):
 
 def test_q_gyro_speeds_the_bias_estimate_and_convergence(hil):
     """Figure 6: Q_GYRO lets the bias estimate move faster; convergence speeds up with it."""
-    t63s = [convergence(hil("stand", overrides={"FILTER": 1, "Q_GYRO": q, **MOTORS_OFF}).runner.log).t63_s
+    t63s = [convergence(hil("stand", overrides={**STAND, "FILTER": 1, "Q_GYRO": q}).runner.log).t63_s
             for q in (0.005, 0.05, 0.5)]
     print(f"\nt63 against Q_GYRO 0.005/0.05/0.5: {t63s}")
     assert t63s == sorted(t63s, reverse=True) and t63s[0] > t63s[-1], f"t63 against Q_GYRO: {t63s}"
@@ -80,7 +82,7 @@ def test_seed_filter_reduces_the_accelerometer_noise(hil):
     sqrt(K / (2 - K)) of white measurement noise; K = P00 / (P00 + R_ANGLE) comes from the
     firmware's own BALANCE_STATE.uncertainty. The test asks for 80 % of that reduction,
     leaving room for the gyro's noise, which the filter adds back."""
-    ride = hil("stand", overrides={"FILTER": 1, **MOTORS_OFF})
+    ride = hil("stand", overrides={**STAND, "FILTER": 1})
     log = ride.runner.log
     start = next(i for i, t in enumerate(log.time_s) if t >= 3.0)
     ratio = _noise_std_deg(log.accel_angle_rad, start) / _noise_std_deg(log.estimate_rad, start)
@@ -97,8 +99,8 @@ def test_enkf_cuts_the_noise_like_the_kalman_filter(hil, robot):
     """The paper's title claim, for the EnKF (N = 16, re-centred draws): its noise on the stand is
     at most 1.2 x the textbook KF's and at least 3 x below the accelerometer's; no filter beats
     the bound (the optimal 2-state filter for the robot's true sensor noise, bench.hil.bound)."""
-    kf = hil("stand", robot=robot, overrides={"FILTER": 3, **MOTORS_OFF}).summary
-    enkf = hil("stand", robot=robot, overrides={"FILTER": 2, "ENKF_N": 16, **MOTORS_OFF}).summary
+    kf = hil("stand", robot=robot, overrides={**STAND, "FILTER": 3}).summary
+    enkf = hil("stand", robot=robot, overrides={**STAND, "FILTER": 2, "ENKF_N": 16}).summary
     print(f"\n{robot}: noise std accel {enkf.accel_std_deg:.3f} deg, textbook KF {kf.est_std_deg:.3f}, "
           f"EnKF N=16 {enkf.est_std_deg:.3f}, bound {enkf.est_bound_deg:.3f}")
     assert enkf.est_std_deg <= 1.2 * kf.est_std_deg, (
@@ -116,7 +118,7 @@ def test_enkf_with_plain_draws_is_noisier_than_the_accelerometer(hil):
     process noise (the paper's Q_GYRO = 0.05 rad^2/s^3 is large) kicks the ensemble mean by
     Q dt / N per step, and with 16 members the mean wanders by more than the accelerometer's noise
     (measured 0.39 x the accelerometer's noise: 0.33 deg against 0.13 deg)."""
-    s = hil("stand", overrides={"FILTER": 2, "ENKF_N": 16, "ENKF_NOISE": 1, **MOTORS_OFF}).summary
+    s = hil("stand", overrides={**STAND, "FILTER": 2, "ENKF_N": 16, "ENKF_NOISE": 1}).summary
     ratio = s.accel_std_deg / s.est_std_deg
     print(f"\nEnKF N=16, plain draws: noise {s.est_std_deg:.3f} deg, accel {s.accel_std_deg:.3f} deg, "
           f"cut {ratio:.2f}x")

@@ -1,8 +1,8 @@
 """What the paper's controller does on the seed robot (no rider, IMU as it comes): asserted as it is.
 
-The paper's controller is the firmware with the speed hold off (TRIM_RATE = 0: setpoint 0).
-Measured with this bench (`bench ride --scenario tilt_forward|tilt_back|upright --duration 10
---set FILTER=N --set TRIM_RATE=0`): with the paper's gains the seed robot does not balance with any filter.
+The paper's controller is its filter and PID verbatim with the speed hold off (bench.hil.paper).
+Measured with this bench (`bench ride --paper --scenario tilt_forward|tilt_back|upright --duration 10
+--set FILTER=N`): with the paper's gains the seed robot does not balance with any filter.
 The PID acts on pitch alone, so nothing holds the wheels in place; the accelerometer's
 zero-g offset (tens of mg, within the ADXL345's datasheet spread) and the filter's lag
 make the robot lean a little and accelerate to hold that lean, until the motors reach
@@ -16,13 +16,12 @@ from __future__ import annotations
 import pytest
 
 TOP_SPEED_M_S = 12.0 / (0.047 * 32.0) * 0.127   # seed.toml: supply / (ke * N) * wheel radius
-PAPER = {"TRIM_RATE": 0}                          # the speed hold off: the paper's controller
 
 
 @pytest.mark.parametrize("scenario", ["tilt_forward", "tilt_back", "upright"])
 @pytest.mark.parametrize("filter_id", [0, 1, 2, 3], ids=["none", "seed-kf", "enkf", "textbook-kf"])
 def test_paper_gains_run_away_and_fall(hil, scenario, filter_id):
-    ride = hil(scenario, duration_s=10.0, overrides={"FILTER": filter_id, **PAPER})
+    ride = hil(scenario, duration_s=10.0, overrides={"FILTER": filter_id}, paper=True)
     s = ride.summary
     assert not s.balanced, f"{scenario}, FILTER {filter_id}: balanced for 10 s, which it did not when measured"
     assert 2.0 <= s.fell_at_s <= 6.0, f"{scenario}, FILTER {filter_id}: fell at {s.fell_at_s:.2f} s, measured 2.6-4.1 s"

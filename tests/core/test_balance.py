@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from bench.testing.core_lib import Balance, BalanceOut, Enkf, ImuRaw, KalmanState, kparams
+from bench.testing.core_lib import Balance, BalanceOut, Enkf, ImuRaw, KalmanState
 from bench.testing.reference import FloatPid, KalmanParams as RefK, PidParams as RefPid, SeedKalman
 
 TILT, SATURATED, BAD_DT, NONFINITE, RESET, OFF, BAD_PARAM = 0x01, 0x02, 0x04, 0x08, 0x10, 0x20, 0x40
@@ -68,7 +68,8 @@ def test_filter0_feeds_accel_angle_to_pid(core, defaults, trim_rate):
 
 
 def test_filter1_is_the_seed_filter(core, defaults):
-    bot, ref = Bot(core, defaults, FILTER=1), SeedKalman(RefK())
+    kf = defaults.kf
+    bot, ref = Bot(core, defaults, FILTER=1), SeedKalman(RefK(kf.q_angle, kf.q_gyro, kf.r_angle))
     rng = np.random.default_rng(0)
     for _ in range(100):
         raw = raw_for(rng.normal(0, 0.05), rng.normal(0, 0.3))
@@ -87,7 +88,7 @@ def test_filter2_and_3_use_their_filter(core, defaults, filt, step):
     else:
         ref = KalmanState()
         core.kalman_init(C.byref(ref))
-    p = kparams()
+    p = defaults.kf
     for k in range(50):
         out = bot.step(raw_for(0.02 * math.sin(k / 5), 0.1))
         want = getattr(core, step)(C.byref(ref), C.byref(p), out.telem.accel_angle_rad,

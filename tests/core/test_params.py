@@ -7,6 +7,7 @@ import struct
 
 import pytest
 
+from bench.hil.paper import PAPER
 from bench.testing.core_lib import PARAM_COUNT, PARAMS_VERSION, Params, ParamsInfo
 
 OK, UNKNOWN, NONFINITE, RANGE, NOT_INTEGER, CONFLICT, BUFFER = range(7)
@@ -14,10 +15,9 @@ BLANK, MAGIC, VERSION, CRC, INVALID, MIGRATED = range(7, 13)
 IMAGE_SIZE = 4 + 4 * PARAM_COUNT + 2
 REAL32, UINT8, UINT16, INT32 = 9, 1, 3, 6
 
-PAPER = {"Q_ANGLE": 0.001, "Q_GYRO": 0.05, "R_ANGLE": 0.03, "PID_P": 1790.005, "PID_I": 0.129,
-         "PID_D": 96.881, "PID_K": 1.5, "PID_GUARD": 10, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16,
-         "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
-REQUIRED = set(PAPER) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ", "TRIM_RATE", "TRIM_BRAKE",
+SEED_CODE = {**PAPER, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16, "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
+MEASURED = {"Q_GYRO", "TRIM_RATE"}     # the defaults that differ from the paper's, by measurement (docs/results.md)
+REQUIRED = set(SEED_CODE) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ", "TRIM_RATE", "TRIM_BRAKE",
                          "TRIM_LIMIT", "TRIM_TAU", "CAL_GYRO", "CAL_PITCH"}
 
 
@@ -39,8 +39,10 @@ def test_table_has_required_parameters_with_paper_defaults(core):
     t = table(core)
     assert core.params_count() == PARAM_COUNT == len(t)
     assert REQUIRED <= set(t), f"missing parameters: {REQUIRED - set(t)}"
-    for name, want in PAPER.items():
-        assert t[name].default == pytest.approx(want, rel=1e-7), f"{name} default {t[name].default}"
+    differ = {name for name, want in SEED_CODE.items() if t[name].default != pytest.approx(want, rel=1e-7)}
+    assert differ == MEASURED, (
+        f"defaults that differ from the paper's: {sorted(differ)}, expected {sorted(MEASURED)} "
+        "(a changed default needs its measurement in docs/results.md)")
 
 
 def test_table_rows_are_consistent(core):
