@@ -35,7 +35,7 @@ COMMON     := $(ARCH_FLAGS) -Os -mcall-prologues -g -flto -ffunction-sections -f
               -I$(CORE_DIR) -I$(VARIANT_DIR) -I$(WIRE_DIR) -I$(WIRE_DIR)/utility
 # WString.cpp needs DECIMAL_DIG, which avr-libc's float.h lacks.
 ARDUINO_FLAGS := $(COMMON) -w -DDECIMAL_DIG=__DECIMAL_DIG__
-APP_FLAGS     := $(COMMON) -Wall -Wextra -Werror -DBALANCEBOT_BAUD=$(BAUD)UL \
+APP_FLAGS     := $(COMMON) -Wall -Wextra -Werror -DBALANCEBOT_BAUD=$(BAUD)UL -I$(BUILD) \
                  -I$(CURDIR)/src -I$(CURDIR)/core -isystem $(MAVLINK_DIR)
 CFLAGS_C   := -std=gnu11
 CFLAGS_CXX := -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
@@ -48,6 +48,8 @@ ARDUINO_OBJ := $(patsubst $(ARDUINO_DIR)/%,$(BUILD)/arduino/%.o,$(ARDUINO_SRC))
 APP_SRC     := $(wildcard src/*.c src/*.cpp core/*.c)
 APP_OBJ     := $(patsubst %,$(BUILD)/app/%.o,$(APP_SRC))
 MAVLINK_STAMP := $(MAVLINK_DIR)/.fingerprint
+# The build's identity (git describe and hash, for AUTOPILOT_VERSION), rewritten only when it changes.
+BUILD_ID    := $(BUILD)/build_id.h
 
 ELF := $(BUILD)/balancebot.elf
 HEX := $(BUILD)/balancebot.hex
@@ -71,11 +73,15 @@ $(BUILD)/arduino/%.cpp.o: $(ARDUINO_DIR)/%.cpp | check-tools
 	@mkdir -p $(dir $@)
 	$(CXX) $(ARDUINO_FLAGS) $(CFLAGS_CXX) -c $< -o $@
 
-$(BUILD)/app/%.c.o: %.c $(MAVLINK_STAMP) | check-tools
+.PHONY: FORCE
+$(BUILD_ID): FORCE
+	@$(PYTHON) tools/build_id.py $@
+
+$(BUILD)/app/%.c.o: %.c $(MAVLINK_STAMP) | check-tools $(BUILD_ID)
 	@mkdir -p $(dir $@)
 	$(CC) $(APP_FLAGS) $(CFLAGS_C) -c $< -o $@
 
-$(BUILD)/app/%.cpp.o: %.cpp $(MAVLINK_STAMP) | check-tools
+$(BUILD)/app/%.cpp.o: %.cpp $(MAVLINK_STAMP) | check-tools $(BUILD_ID)
 	@mkdir -p $(dir $@)
 	$(CXX) $(APP_FLAGS) $(CFLAGS_CXX) -c $< -o $@
 

@@ -60,6 +60,14 @@
     </enum>
   </enums>
   <messages>
+    <message id="300" name="PROTOCOL_VERSION">
+      <description>The MAVLink protocol versions the firmware speaks, sent on MAV_CMD_REQUEST_MESSAGE (300) or MAV_CMD_REQUEST_PROTOCOL_VERSION. The standard message of MAVLink's development set (same id, fields and CRC), which this pymavlink's common.xml lacks.</description>
+      <field type="uint16_t" name="version">Currently active MAVLink version number * 100: v2.0 is 200.</field>
+      <field type="uint16_t" name="min_version">Minimum MAVLink version supported.</field>
+      <field type="uint16_t" name="max_version">Maximum MAVLink version supported.</field>
+      <field type="uint8_t[8]" name="spec_version_hash">The first 8 bytes of the dialect's hash (mavgen's XML hash, little endian).</field>
+      <field type="uint8_t[8]" name="library_version_hash">The first 8 bytes of the git hash of the firmware build, 0 when unknown.</field>
+    </message>
     <message id="53100" name="BALANCE_HIL_IMU">
       <description>HIL mode, bench to firmware: one raw IMU sample; the firmware runs exactly one control step on it and answers with one BALANCE_ACTUATOR.</description>
       <field type="uint64_t" name="time_usec" units="us">Simulated time of the sample. The firmware takes dt from the difference of successive values.</field>

@@ -23,7 +23,7 @@ SANITIZE := -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=undefined
 # only for the sanitizers (their branches are no coverage worth steering by, and cost time).
 UNCOVERED := -fsanitize=address,undefined -fno-sanitize-recover=undefined
 FLAGS    := -g -O1 -ffp-contract=off -Wall -Wextra -Werror -MMD -MP \
-            -DBALANCEBOT_BAUD=$(BAUD)UL -Ihost -I../src -I../core -isystem $(MAVLINK_DIR)
+            -DBALANCEBOT_BAUD=$(BAUD)UL -I$(BUILD) -Ihost -I../src -I../core -isystem $(MAVLINK_DIR)
 C_FLAGS   := $(FLAGS) -std=gnu11
 CXX_FLAGS := $(FLAGS) -std=gnu++11 -fno-exceptions
 FIRMWARE  := -include host/fw_ram.h   # the firmware's variables: its RAM, reset at boot
@@ -33,7 +33,7 @@ LDFLAGS   := $(SANITIZE) -Wl,--wrap=balance_step -Wl,--wrap=pid_step -lm
 # host backend of hal.h, the UART's transmitter, the RX interrupt's fast path); the checks
 # and the driver.
 SHIPPED_C   := $(filter-out ../core/core_abi.c,$(wildcard ../core/*.c)) ../src/crc_table.c
-SHIPPED_CXX := $(addprefix ../src/,app.cpp mode_hil.cpp mode_normal.cpp param_store.cpp telemetry.cpp \
+SHIPPED_CXX := $(addprefix ../src/,app.cpp mode_hil.cpp mode_normal.cpp param_store.cpp replies.cpp telemetry.cpp \
                  link.cpp link_rx.cpp)
 STANDIN_CXX := hal_host.cpp uart_host.cpp link_host.cpp
 HARNESS     := host.c checks.c fuzz_target.cpp
@@ -65,7 +65,11 @@ $(BUILD)/obj/%.c.o: %.c $(MAVLINK_STAMP) | check-tools
 	@mkdir -p $(dir $@)
 	$(CC) $(SAN_FLAGS) $(C_FLAGS) $(FLAGS_EXTRA) -c $< -o $@
 
-$(BUILD)/obj/%.cpp.o: %.cpp $(MAVLINK_STAMP) | check-tools
+.PHONY: FORCE
+$(BUILD)/build_id.h: FORCE    # the firmware's identity, as the AVR build writes it
+	@$(PYTHON) ../tools/build_id.py $@
+
+$(BUILD)/obj/%.cpp.o: %.cpp $(MAVLINK_STAMP) | check-tools $(BUILD)/build_id.h
 	@mkdir -p $(dir $@)
 	$(CXX) $(SAN_FLAGS) $(CXX_FLAGS) $(FLAGS_EXTRA) -c $< -o $@
 

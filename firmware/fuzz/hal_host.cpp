@@ -177,3 +177,9 @@ void hal_reboot(void)
 {
     host_reboot();
 }
+
+void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES])
+{
+    for (uint8_t i = 0; i < HAL_CHIP_UID_BYTES; i++)
+        uid[i] = (uint8_t)(0x10 + i); /* a fixed serial */
+}

@@ -9,6 +9,7 @@
 #include "mode_hil.h"
 #include "mode_normal.h"
 #include "param_store.h"
+#include "replies.h"
 #include "telemetry.h"
 
 params_t app_params;
@@ -165,7 +166,7 @@ static uint8_t command_calibration(const mavlink_command_long_t *cmd, uint8_t fr
 static bool calibration_take(uint8_t index, float value)
 {
     if (params_set_index(&app_params, index, value) != PARAMS_OK) return false;
-    param_store_send(index);
+    replies_owe_param(index);
     return true;
 }
 
@@ -207,7 +208,29 @@ static uint8_t command_set_mode(float base_mode)
     return MAV_RESULT_ACCEPTED;
 }
 
-/* COMMAND_LONG: HIL mode, parameter storage, calibration, reboot; answered with COMMAND_ACK. */
+/* MAV_CMD_REQUEST_MESSAGE: AUTOPILOT_VERSION or PROTOCOL_VERSION, after the ACK. */
+static uint8_t command_request_message(float message_id)
+{
+    if (message_id == (float)MAVLINK_MSG_ID_AUTOPILOT_VERSION) {
+        replies_owe(REPLY_AUTOPILOT_VERSION);
+    } else if (message_id == (float)MAVLINK_MSG_ID_PROTOCOL_VERSION) {
+        replies_owe(REPLY_PROTOCOL_VERSION);
+    } else {
+        return MAV_RESULT_UNSUPPORTED;
+    }
+    return MAV_RESULT_ACCEPTED;
+}
+
+/* The older one-message requests: param1 must be 1 (MAV_BOOL_TRUE). */
+static uint8_t command_request(float param1, uint8_t reply)
+{
+    if (param1 != 1.0f) return MAV_RESULT_DENIED;
+    replies_owe(reply);
+    return MAV_RESULT_ACCEPTED;
+}
+
+/* COMMAND_LONG: HIL mode, parameter storage, calibration, reboot, message requests; answered
+ * with COMMAND_ACK. */
 static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, uint8_t from_component)
 {
     uint8_t result = MAV_RESULT_UNSUPPORTED;
@@ -218,6 +241,13 @@ static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, u
     case MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN:
         result = cmd->param1 == 1.0f ? MAV_RESULT_ACCEPTED : MAV_RESULT_UNSUPPORTED;
         break;
+    case MAV_CMD_REQUEST_MESSAGE: result = command_request_message(cmd->param1); break;
+    case MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+        result = command_request(cmd->param1, REPLY_AUTOPILOT_VERSION);
+        break;
+    case MAV_CMD_REQUEST_PROTOCOL_VERSION:
+        result = command_request(cmd->param1, REPLY_PROTOCOL_VERSION);
+        break;
     default: break;
     }
     telemetry_command_ack(cmd->command, result, from_system, from_component);
@@ -227,6 +257,9 @@ static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, u
 }
 
 /* ---------------------------------------------------------- messages */
+
+/* MAVLink FTP's error code for a file that does not exist: the firmware has no files. */
+#define FTP_ERROR_FILE_NOT_FOUND 10
 
 /* A message for another system (or another component of ours) is not ours to act on. */
 static bool addressed_to_us(uint8_t target_system, uint8_t target_component)
@@ -263,6 +296,17 @@ static bool handle_message(const link_msg_t *m)
             on_command(&m->payload.command_long, m->sysid, m->compid);
         }
         return false;
+    case LINK_MSG_FTP:
+        if (addressed_to_us(m->payload.ftp.target_system, m->payload.ftp.target_component)) {
+            telemetry_ftp_nak(m->payload.ftp.header, FTP_ERROR_FILE_NOT_FOUND, m->sysid, m->compid);
+        }
+        return false;
+    case LINK_MSG_MISSION_REQUEST_LIST:
+        if (addressed_to_us(m->payload.mission_request_list.target_system,
+                            m->payload.mission_request_list.target_component)) {
+            telemetry_mission_count_none(m->payload.mission_request_list.mission_type, m->sysid, m->compid);
+        }
+        return false;
     default: return hil_on_sample(&m->payload.hil_imu); /* LINK_MSG_HIL_IMU */
     }
 }
@@ -286,12 +330,21 @@ void app_setup(void)
     normal_start(now_ms);
 }
 
+/* Frames a handler sends at once at most: a STATUSTEXT and a COMMAND_ACK (the rest is owed). */
+#define HANDLER_REPLY_BYTES ((uint8_t)(FRAME_BYTES(STATUSTEXT) + FRAME_BYTES(COMMAND_ACK)))
+
 void app_loop(void)
 {
     link_msg_t msg;
-    while (link_next(&msg)) {
+    /* In normal mode a request is taken only once it is whole (the wait for the rest of a frame
+     * would hold the step) and only when its immediate replies fit before the step. */
+    while ((app.hil_mode ||
+            (link_frame_waiting() && replies_link_has_room(HANDLER_REPLY_BYTES, hal_time_us()))) &&
+           link_next(&msg)) {
         link_done(handle_message(&msg));
+        replies_service(); /* what the message is owed, before the next one is taken */
     }
+    bool put_off = !app.hil_mode && link_frame_waiting(); /* a whole frame waits for room after the step */
     uint32_t now_ms = hal_time_ms();
     if (app.hil_mode) {
         hil_check_timeout(now_ms);
@@ -299,7 +352,8 @@ void app_loop(void)
         normal_run(hal_time_us(), now_ms);
     }
     bool own_clock = !app.hil_mode || hil_link_lost(); /* HIL: the samples' clock, until the link is lost */
-    if (own_clock && (int32_t)(now_ms - app.next_heartbeat_ms) >= 0 && !normal_step_due_soon(hal_time_us())) {
+    if (own_clock && (int32_t)(now_ms - app.next_heartbeat_ms) >= 0 && !normal_step_due_soon(hal_time_us()) &&
+        replies_link_has_room(FRAME_BYTES(HEARTBEAT), hal_time_us())) {
         app.next_heartbeat_ms += HEARTBEAT_PERIOD_MS;
         app_send_heartbeat();
         app.stack_free = hal_stack_free(); /* a scan of the free RAM: once a second, outside any step */
@@ -307,9 +361,11 @@ void app_loop(void)
             normal_verify_imu_soon(); /* and the IMU's setup, read back */
         }
     }
+    replies_service();
     if (app.hil_mode) {
         link_idle();
     } else {
-        link_idle_until_us(normal_next_step_us()); /* the step starts on time, not on the next tick */
+        /* the step starts on time, not on the next tick; a put-off frame waits for a tick */
+        link_idle_until_us(normal_next_step_us(), !put_off);
     }
 }

@@ -87,6 +87,9 @@ void hal_busy_wait(void);
 uint16_t hal_stack_free(void);
 /* Reset the chip through the watchdog (15 ms). */
 void hal_reboot(void) __attribute__((noreturn));
+/* The chip's serial number: the 10 lot, wafer and position bytes of the signature row. */
+#define HAL_CHIP_UID_BYTES 10
+void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES]);
 
 #ifdef __cplusplus
 }

@@ -3,6 +3,7 @@
  * run on Timer1 PWM plus a direction pin per wheel. The HIL backend swaps the I2C read
  * for the sample the link delivered and keeps the motor pins off. */
 #include <Arduino.h>
+#include <avr/boot.h>
 #include <avr/eeprom.h>
 #include <avr/sleep.h>
 #include <avr/wdt.h>
@@ -236,5 +237,14 @@ void hal_reboot(void)
     motor_pins_write(0, 0);
     wdt_enable(WDTO_15MS);
     for (;;) {
+    }
+}
+
+/* Signature row bytes 0x0E..0x17: lot number, wafer and die position (the same place as the
+ * ATmega328PB's documented serial number; read with SIGRD). */
+void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES])
+{
+    for (uint8_t i = 0; i < HAL_CHIP_UID_BYTES; i++) {
+        uid[i] = boot_signature_byte_get(0x0E + i);
     }
 }

@@ -104,21 +104,28 @@ void link_done(bool stepped)
     link_rx.tail = (uint8_t)((tail + LINK_RX_RECORD_HEADER_BYTES + len) & LINK_RX_MASK);
 }
 
-/* True while a committed frame waits for link_next. */
-static bool frame_waiting(void)
+bool link_frame_waiting(void)
 {
     return link_rx.head != link_rx.tail;
 }
+
+static void idle_for_tick(bool wake_on_frame);
 
 /* The UART's byte interrupts wake the CPU too; going straight back to sleep on those keeps
  * the main loop's checks off every byte (on a lockstep step they would take a third of the
  * CPU's cycles). The check runs with interrupts off, so an event after it still wakes the CPU. */
 void link_idle(void)
 {
+    idle_for_tick(true);
+}
+
+/* link_idle; with wake_on_frame false a waiting frame does not end the sleep, only the tick. */
+static void idle_for_tick(bool wake_on_frame)
+{
     uint8_t tick = hal_ticks();
     for (;;) {
         hal_irq_off();
-        if (frame_waiting() || hal_ticks() != tick) {
+        if ((wake_on_frame && link_frame_waiting()) || hal_ticks() != tick) {
             break;
         }
         hal_sleep();
@@ -135,13 +142,13 @@ void link_idle(void)
  * first tick after it (which would put steps 9.216 or 10.24 ms apart, outside the 5 % that keeps
  * dt nominal). At most one tick per step is spent awake; Timer0's compare registers are
  * Arduino's PWM, so no alarm interrupt is used. */
-void link_idle_until_us(uint32_t wake_us)
+void link_idle_until_us(uint32_t wake_us, bool wake_on_frame)
 {
     if ((int32_t)(wake_us - hal_time_us()) > IDLE_SLEEP_MAX_US) {
-        link_idle();
+        idle_for_tick(wake_on_frame);
         return;
     }
-    while (!frame_waiting() && (int32_t)(wake_us - hal_time_us()) > 0) {
+    while (!(wake_on_frame && link_frame_waiting()) && (int32_t)(wake_us - hal_time_us()) > 0) {
         hal_busy_wait();
     }
 }

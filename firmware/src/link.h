@@ -23,8 +23,21 @@ typedef enum {
     LINK_MSG_PARAM_REQUEST_LIST,
     LINK_MSG_PARAM_SET,
     LINK_MSG_COMMAND_LONG,
+    LINK_MSG_FTP,
+    LINK_MSG_MISSION_REQUEST_LIST,
     LINK_MSG_COUNT
 } link_msg_id_t;
+
+/* The start of a FILE_TRANSFER_PROTOCOL payload: its addressing and the FTP header (seq_number
+ * u16, session, opcode, size, req_opcode, burst_complete, padding, offset u32); the data
+ * after it is not kept, as the firmware answers every request with a NAK. */
+#define LINK_FTP_HEADER_BYTES 12
+typedef struct {
+    uint8_t target_network;
+    uint8_t target_system;
+    uint8_t target_component;
+    uint8_t header[LINK_FTP_HEADER_BYTES];
+} link_ftp_t;
 
 /* One received message: which it is, its sender, and its payload as mavgen's packed
  * struct (zero-extended, as mavgen's decoders do for MAVLink v2's trimmed payloads). */
@@ -38,6 +51,8 @@ typedef struct {
         mavlink_param_request_list_t param_request_list;
         mavlink_param_set_t param_set;
         mavlink_command_long_t command_long;
+        link_ftp_t ftp;
+        mavlink_mission_request_list_t mission_request_list;
     } payload;
 } link_msg_t;
 
@@ -47,14 +62,17 @@ void link_begin(uint32_t baud_bps);
  * started is waited for (asleep) until complete or about 20 ms without a byte. Every true
  * must be followed by link_done before the next call. */
 bool link_next(link_msg_t *msg);
+/* True while a whole received frame waits for link_next (which then does not wait). */
+bool link_frame_waiting(void);
 /* The message from link_next is handled: its cycle window closes as a control step when
  * stepped is true (else it is discarded) and its room in the receive ring is freed. */
 void link_done(bool stepped);
 /* Sleep until a received frame waits or the millis tick (1.024 ms) advances. */
 void link_idle(void);
-/* Wait until wake_us (hal_time_us, us) or until a frame waits: asleep while a tick
- * comes first, awake for the last tick. */
-void link_idle_until_us(uint32_t wake_us);
+/* Wait until wake_us (hal_time_us, us) or, with wake_on_frame, until a frame waits: asleep
+ * while a tick comes first, awake for the last tick. A frame the caller put off (wake_on_frame
+ * false) then does not turn the wait into a spin. */
+void link_idle_until_us(uint32_t wake_us, bool wake_on_frame);
 /* Send one MAVLink v2 frame (unsigned): payload is mavgen's packed struct of message
  * msgid, payload_bytes long (the full length; trailing zeros are cut as mavgen's sender
  * cuts them), checksummed with its crc_extra. The frame must fit in the TX buffer

@@ -13,8 +13,10 @@
 #include <stdint.h>
 
 #define MAVLINK_COMM_NUM_BUFFERS 1
-/* COMMAND_LONG (33 bytes) is the largest message the firmware receives. */
-#define MAVLINK_MAX_PAYLOAD_LEN 40
+/* COMMAND_LONG (33 bytes) is the largest message the firmware acts on; FILE_TRANSFER_PROTOCOL
+ * requests are taken up to this length to be refused (an open of "@PARAM/param.pck?withdefaults=1",
+ * a ground station's first FTP request, is 46 bytes); longer frames are dropped as errors. */
+#define MAVLINK_MAX_PAYLOAD_LEN 64
 #define MAVLINK_NO_SIGN_PACKET
 #define MAVLINK_NO_SIGNATURE_CHECK
 

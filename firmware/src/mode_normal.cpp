@@ -3,6 +3,7 @@
 #include "hal.h"
 #include "mavlink_config.h"
 #include "mode_normal.h"
+#include "replies.h"
 #include "telemetry.h"
 
 extern "C" {
@@ -183,10 +184,13 @@ void normal_run(uint32_t now_us, uint32_t now_ms)
         imu_verify();
         return; /* the telemetry follows in the next pass, if the step still leaves time */
     }
-    if (normal.imu_error == 0 && due_ms(now_ms, &normal.next_state_ms, app_params.telem_hz)) {
+    /* a stream waits (its schedule slips) rather than fill the UART into the next step */
+    if (normal.imu_error == 0 && replies_link_has_room(FRAME_BYTES(BALANCE_STATE), hal_time_us()) &&
+        due_ms(now_ms, &normal.next_state_ms, app_params.telem_hz)) {
         app_send_state();
     }
-    if (normal.imu_error == 0 && due_ms(now_ms, &normal.next_attitude_ms, app_params.att_hz)) {
+    if (normal.imu_error == 0 && replies_link_has_room(FRAME_BYTES(ATTITUDE), hal_time_us()) &&
+        due_ms(now_ms, &normal.next_attitude_ms, app_params.att_hz)) {
         telemetry_attitude(now_ms, app_out.telem.estimate_rad, app_out.telem.gyro_rate_rad_s);
     }
 }

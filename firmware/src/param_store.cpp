@@ -4,6 +4,7 @@
 #include "app_state.h"
 #include "hal.h"
 #include "param_store.h"
+#include "replies.h"
 #include "telemetry.h"
 
 #define EEPROM_PARAMS_ADDR 0
@@ -25,9 +26,7 @@ static void param_name(char name[17], const char param_id[16])
 
 void param_store_on_request_list(void)
 {
-    for (uint8_t i = 0; i < params_count(); i++) {
-        param_store_send(i);
-    }
+    replies_owe_all_params(); /* streamed between steps (replies.h) */
 }
 
 void param_store_on_request_read(const mavlink_param_request_read_t *req)
@@ -36,7 +35,7 @@ void param_store_on_request_read(const mavlink_param_request_read_t *req)
     param_name(name, req->param_id);
     int16_t i = req->param_index >= 0 ? req->param_index : params_index(name);
     if (i >= 0 && i < params_count()) {
-        param_store_send((uint8_t)i);
+        replies_owe_param((uint8_t)i);
     }
 }
 
@@ -57,7 +56,7 @@ void param_store_on_set(const mavlink_param_set_t *req)
         telemetry_statustext(MAV_SEVERITY_WARNING, text);
     }
     if (i >= 0) {
-        param_store_send((uint8_t)i); /* the echo carries the new value, or the unchanged one */
+        replies_owe_param((uint8_t)i); /* the echo carries the new value, or the unchanged one */
     }
 }
 

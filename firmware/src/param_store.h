@@ -13,7 +13,7 @@ extern "C" {
 
 /* PARAM_VALUE of the parameter at index. */
 void param_store_send(uint8_t index);
-/* PARAM_REQUEST_LIST: send every parameter. */
+/* PARAM_REQUEST_LIST: every parameter is owed (sent in the background, replies.h). */
 void param_store_on_request_list(void);
 /* PARAM_REQUEST_READ: by name, or by index when index >= 0. */
 void param_store_on_request_read(const mavlink_param_request_read_t *req);

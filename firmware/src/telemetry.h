@@ -28,6 +28,17 @@ void telemetry_state(uint64_t time_us, const balance_telem_t *t, uint16_t step_u
                      uint16_t flags, uint8_t filter);
 /* RAW_IMU: the raw counts of a sample the filter used, stamped with firmware time in us. */
 void telemetry_raw_imu(uint64_t time_us, const imu_raw_t *raw);
+/* AUTOPILOT_VERSION: capabilities, the build's version and git hash, the chip's serial as uid. */
+void telemetry_autopilot_version(void);
+/* PROTOCOL_VERSION: MAVLink 2 only, the dialect's hash and the build's git hash. */
+void telemetry_protocol_version(void);
+/* FILE_TRANSFER_PROTOCOL NAK of the request with FTP header `request` (link.h's layout) from
+ * target_system/target_component: the firmware has no files, so every request fails with
+ * `error` (an FTP error code) and ground stations fall back to PARAM_REQUEST_LIST at once. */
+void telemetry_ftp_nak(const uint8_t *request, uint8_t error, uint8_t target_system,
+                       uint8_t target_component);
+/* MISSION_COUNT of 0 items of mission_type: the robot has no missions, fences or rally points. */
+void telemetry_mission_count_none(uint8_t mission_type, uint8_t target_system, uint8_t target_component);
 /* ATTITUDE with pitch = the filter estimate (rad) and pitch rate (rad/s); time in ms since boot. */
 void telemetry_attitude(uint32_t time_ms, float pitch_rad, float pitch_rate_rad_s);
 

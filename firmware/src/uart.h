@@ -27,6 +27,8 @@ void uart_tx_reserve(uint8_t n_bytes);
 /* Queue n_bytes (at least 1) from src into room uart_tx_reserve() made, folding each into
  * crc, MAVLink's CRC-16/MCRF4XX (crc_table.c); returns the new CRC. */
 uint16_t uart_tx_put_crc(const uint8_t *src, uint8_t n_bytes, uint16_t crc);
+/* Bytes queued in the TX ring and not yet sent (a snapshot: the interrupt takes them away). */
+static inline uint8_t uart_tx_queued(void);
 /* Let the transmitter's interrupt send what is queued (it stops itself when the ring is empty). */
 void uart_tx_start(void);
 
@@ -34,6 +36,11 @@ void uart_tx_start(void);
 extern volatile uint8_t uart_tx_buf[UART_TX_BUFFER_BYTES];
 extern volatile uint8_t uart_tx_head;
 extern volatile uint8_t uart_tx_tail;
+
+static inline uint8_t uart_tx_queued(void)
+{
+    return (uint8_t)((uart_tx_head - uart_tx_tail) & (UART_TX_BUFFER_BYTES - 1));
+}
 
 /* Queue one byte into room that uart_tx_reserve() made, and let the interrupt send it. */
 static inline __attribute__((always_inline)) void uart_tx_put(uint8_t byte)

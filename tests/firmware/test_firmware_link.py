@@ -6,6 +6,7 @@ import time
 import pytest
 
 from bench.mavlink.mav import Mav
+from bench.testing.core_lib import PARAM_COUNT
 
 UPRIGHT_ACCEL = (0, 0, 256)   # ADXL345 counts: +1 g on z
 STILL_GYRO = (0, 0, 0)
@@ -50,25 +51,27 @@ def test_1000_lockstep_exchanges_lose_nothing(mav: Mav):
 
 
 def test_burst_over_4kb_arrives_complete(mav: Mav):
-    """Seven PARAM_REQUEST_LISTs in one write make the firmware send > 4 KB back to back."""
+    """A ground station asking for the list again while it streams keeps the firmware sending
+    back to back for over 4 KB: every request sets every parameter owed again (the firmware
+    coalesces requests, as one list in flight answers them all), so each list arrives whole."""
     d = mav.dialect
     request = d.MAVLink_param_request_list_message(1, 1)
-    mav.link.write(b"".join(request.pack(mav.mav) for _ in range(7)))
-    # until 1 s passes without a PARAM_VALUE: a HEARTBEAT comes every second, so waiting for
-    # 1 s of silence could last forever
-    frames, last_value_at = [], time.monotonic()
-    give_up_at = last_value_at + 30.0     # 7 lists of 24 parameters take well under a second
-    while time.monotonic() - last_value_at < 1.0:
-        assert time.monotonic() < give_up_at, "PARAM_VALUEs still coming 30 s after 7 PARAM_REQUEST_LISTs"
-        msg = mav.recv(timeout_s=0.1)
-        if msg is not None:
-            frames.append(msg)
-            last_value_at = time.monotonic() if msg.get_type() == "PARAM_VALUE" else last_value_at
+    mav.send(request)
+    frames, asked, since_ask = [], 1, set()
+    give_up_at = time.monotonic() + 30.0     # 12 lists of 24 parameters take well under a second
+    while asked < 12 or len(since_ask) < PARAM_COUNT:
+        assert time.monotonic() < give_up_at, f"the lists did not complete in 30 s: {len(frames)} frames"
+        msg = mav.recv(timeout_s=0.5)
+        assert msg is not None, f"the firmware went quiet after {asked} lists ({mav.heard()})"
+        frames.append(msg)
+        if msg.get_type() == "PARAM_VALUE":
+            since_ask.add(msg.param_index)
+            if asked < 12 and len(since_ask) == PARAM_COUNT // 2:    # mid-list: ask again
+                mav.send(request)
+                asked, since_ask = asked + 1, set()
     values = [m for m in frames if m.get_type() == "PARAM_VALUE"]
     total_bytes = sum(len(m.get_msgbuf()) for m in values)
-    count = values[0].param_count if values else 0
-    assert len(values) == 7 * count, f"{len(values)} PARAM_VALUE of {7 * count} arrived"
-    assert total_bytes >= 4096, f"burst was only {total_bytes} bytes"
+    assert total_bytes >= 4096, f"the stream was only {total_bytes} bytes ({len(values)} PARAM_VALUE)"
     seqs = [m.get_seq() for m in frames]
     gaps = [(a, b) for a, b in zip(seqs, seqs[1:]) if (a + 1) % 256 != b]
     assert not gaps, f"MAVLink sequence gaps (lost frames): {gaps[:5]}"

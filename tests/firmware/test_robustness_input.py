@@ -1,7 +1,7 @@
 """The real firmware in simavr against bad input: garbage on the link, bad parameters, bad EEPROM images.
 
 Garbage (seeded): random bytes, truncated frames, wrong CRCs, MAVLink v1 frames, oversized
-payloads (a length byte above the firmware's 40-byte limit, CRC right), valid frames of ids
+payloads (a length byte above the firmware's 64-byte limit, CRC right), valid frames of ids
 the firmware does not receive, and a flood at full baud. The firmware must keep its rate
 and never act on any of it. A frame cut short leaves any MAVLink v2 framer inside a frame
 that swallows the start of the next one; `FramerModel`, a copy of link.cpp's rules, says
@@ -23,7 +23,7 @@ from bench.testing.core_lib import PARAMS_VERSION
 
 CPU_HZ = 16_000_000
 BYTE_CYCLES = 176                 # simavr's byte time at 1,000,000 baud (11 bits of 16 cycles)
-MAX_PAYLOAD = 40                  # the firmware's MAVLINK_MAX_PAYLOAD_LEN
+MAX_PAYLOAD = 64                  # the firmware's MAVLINK_MAX_PAYLOAD_LEN
 STEP_US = 10_000
 MAX_FRAMES_PER_STEP = 200        # a step answers with a few frames; this many means a runaway stream
 TILTED = ((-13, 0, 256), (0, 40, 0))   # a constant sample: about 3 deg forward, turning: the PWM moves
@@ -34,7 +34,8 @@ SEED = 8
 KINDS = ("random_bytes", "truncated", "wrong_crc", "mavlink_v1", "oversized", "unknown_id")
 UNKNOWN_IDS = ("HEARTBEAT", "SET_MODE", "COMMAND_INT", "MANUAL_CONTROL", "RC_CHANNELS_OVERRIDE",
                "PARAM_VALUE", "BALANCE_ACTUATOR", "BALANCE_STATE")
-RECEIVED = ("BALANCE_HIL_IMU", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "PARAM_SET", "COMMAND_LONG")
+RECEIVED = ("BALANCE_HIL_IMU", "PARAM_REQUEST_READ", "PARAM_REQUEST_LIST", "PARAM_SET", "COMMAND_LONG",
+            "FILE_TRANSFER_PROTOCOL", "MISSION_REQUEST_LIST")
 
 
 def message_class(d, name: str):
@@ -98,7 +99,7 @@ class Garbage:
         return self._valid(v1=True)
 
     def oversized(self) -> bytes:
-        """A received id with a length byte above 40 and the payload and CRC to match it."""
+        """A received id with a length byte above the limit and the payload and CRC to match it."""
         cls = message_class(self.d, self.rng.choice(RECEIVED))
         size = self.rng.randint(MAX_PAYLOAD + 1, 255)
         return v2_frame(self.d, cls.id, self.rng.randbytes(size), cls.crc_extra)
