@@ -117,6 +117,12 @@ def garbage(seed: int, count: int) -> bytes:
     return random.Random(seed).randbytes(count)
 
 
+def ftp_request(opcode: int, data: bytes) -> bytes:
+    """The 251-byte payload of a MAVLink FTP request: seq 1, session 0, the opcode, the data."""
+    header = (1).to_bytes(2, "little") + bytes([0, opcode, len(data), 0, 0, 0]) + bytes(4)
+    return (header + data).ljust(251, b"\0")
+
+
 def single_frames(b: Bench) -> dict[str, bytes]:
     """One valid frame of each received message, and its variants."""
     d = b.d
@@ -151,6 +157,17 @@ def single_frames(b: Bench) -> dict[str, bytes]:
         "command_set_mode_nan": b.command(d.MAV_CMD_DO_SET_MODE, math.nan),
         "command_set_mode_negative": b.command(d.MAV_CMD_DO_SET_MODE, -1.0),
         "command_set_mode_huge": b.command(d.MAV_CMD_DO_SET_MODE, 1e20),
+        "command_request_autopilot_version": b.command(d.MAV_CMD_REQUEST_MESSAGE, 148),
+        "command_request_protocol_version": b.command(d.MAV_CMD_REQUEST_MESSAGE, 300),
+        "command_request_other_message": b.command(d.MAV_CMD_REQUEST_MESSAGE, 31),
+        "command_request_capabilities": b.command(d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 1),
+        "command_request_capabilities_bad": b.command(d.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, 0),
+        "ftp_open_param_file": b.frame(d.MAVLink_file_transfer_protocol_message(
+            0, FIRMWARE_ID, FIRMWARE_ID, list(ftp_request(4, b"@PARAM/param.pck?withdefaults=1")))),
+        "ftp_other_system": b.frame(d.MAVLink_file_transfer_protocol_message(
+            0, 2, FIRMWARE_ID, list(ftp_request(3, b"/")))),
+        "mission_request_list": b.frame(d.MAVLink_mission_request_list_message(FIRMWARE_ID, FIRMWARE_ID, 0)),
+        "mission_request_list_rally": b.frame(d.MAVLink_mission_request_list_message(FIRMWARE_ID, FIRMWARE_ID, 2)),
     }
 
 
@@ -212,7 +229,7 @@ def damaged(b: Bench) -> dict[str, bytes]:
         "truncated_at_end": b.hil() + b.sample(0) + sample[:-1],
         "mavlink_v1": b.heartbeat(v1=True) + b.command(d.MAV_CMD_DO_SET_MODE, d.MAV_MODE_FLAG_HIL_ENABLED, v1=True)
         + b.param_set(b"PID_P", 1.0, v1=True) + b.samples(2),
-        "oversized_41": b.hil() + b.raw(hil_imu, bytes(41)),
+        "oversized_65": b.hil() + b.raw(hil_imu, bytes(65)),   # one byte over the 64-byte limit
         "oversized_255": b.raw(d.MAVLINK_MSG_ID_PARAM_SET, bytes(range(255))),
         "longer_than_message": b.hil() + b.raw(hil_imu, struct.pack("<Q6h", 0, 1, 2, 3, 4, 5, 6) + bytes(20))
         + b.raw(d.MAVLINK_MSG_ID_PARAM_REQUEST_LIST, bytes([1, 1]) + bytes(8)),
