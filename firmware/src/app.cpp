@@ -352,7 +352,8 @@ void app_loop(void)
         normal_run(hal_time_us(), now_ms);
     }
     bool own_clock = !app.hil_mode || hil_link_lost(); /* HIL: the samples' clock, until the link is lost */
-    if (own_clock && (int32_t)(now_ms - app.next_heartbeat_ms) >= 0 && !normal_step_due_soon(hal_time_us()) &&
+    /* the room check also keeps the HEARTBEAT (and its stack scan) out of the quiet time before a step */
+    if (own_clock && (int32_t)(now_ms - app.next_heartbeat_ms) >= 0 &&
         replies_link_has_room(FRAME_BYTES(HEARTBEAT), hal_time_us())) {
         app.next_heartbeat_ms += HEARTBEAT_PERIOD_MS;
         app_send_heartbeat();

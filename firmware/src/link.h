@@ -73,6 +73,8 @@ void link_idle(void);
  * while a tick comes first, awake for the last tick. A frame the caller put off (wake_on_frame
  * false) then does not turn the wait into a spin. */
 void link_idle_until_us(uint32_t wake_us, bool wake_on_frame);
+/* The bytes of one MAVLink 2 frame of message NAME (unsigned, payload not trimmed). */
+#define FRAME_BYTES(NAME) (MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES)
 /* Send one MAVLink v2 frame (unsigned): payload is mavgen's packed struct of message
  * msgid, payload_bytes long (the full length; trailing zeros are cut as mavgen's sender
  * cuts them), checksummed with its crc_extra. The frame must fit in the TX buffer

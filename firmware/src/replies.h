@@ -8,10 +8,7 @@
 #include <stdbool.h>
 #include <stdint.h>
 
-#include "mavlink_config.h"
-
-/* The bytes of one MAVLink 2 frame of message NAME (unsigned, payload not trimmed). */
-#define FRAME_BYTES(NAME) ((uint8_t)(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES))
+#include "link.h" /* FRAME_BYTES */
 
 #define REPLY_AUTOPILOT_VERSION 0x01u
 #define REPLY_PROTOCOL_VERSION  0x02u

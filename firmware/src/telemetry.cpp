@@ -13,8 +13,7 @@
 /* Send the payload struct pkt as message NAME (its id, full length and CRC_EXTRA). */
 #define SEND(NAME, pkt)                                                                                     \
     do {                                                                                                    \
-        static_assert(MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES < UART_TX_BUFFER_BYTES,   \
-                      #NAME " does not fit in the TX buffer");                                              \
+        static_assert(FRAME_BYTES(NAME) < UART_TX_BUFFER_BYTES, #NAME " does not fit in the TX buffer");    \
         link_send(MAVLINK_MSG_ID_##NAME, &(pkt), MAVLINK_MSG_ID_##NAME##_LEN, MAVLINK_MSG_ID_##NAME##_CRC); \
     } while (0)
 

@@ -53,12 +53,11 @@ def test_autopilot_version_says_what_the_firmware_is_and_can_do(mav: Mav):
     for bit in ("MAVLINK2", "PARAM_FLOAT", "PARAM_ENCODE_C_CAST"):
         flag = getattr(d, f"MAV_PROTOCOL_CAPABILITY_{bit}")
         assert by_message.capabilities & flag, f"capabilities {by_message.capabilities:#x} lack {bit}"
-    for bit in ("MISSION_INT", "FTP", "COMMAND_INT", "MAVLINK2"):
+    for bit in ("MISSION_INT", "FTP", "COMMAND_INT"):
         flag = getattr(d, f"MAV_PROTOCOL_CAPABILITY_{bit}")
-        if bit != "MAVLINK2":
-            assert not by_message.capabilities & flag, f"capabilities claim {bit}, which the firmware lacks"
+        assert not by_message.capabilities & flag, f"capabilities claim {bit}, which the firmware lacks"
     git_hash = bytes(by_message.flight_custom_version).decode("ascii", "replace")
-    if mav.link.__class__.__name__ == "SimLink":      # the ELF under test is this checkout's build
+    if isinstance(mav.link, SimLink):                  # the ELF under test is this checkout's build
         assert git_hash == _git_hash8(), f"flight_custom_version {git_hash!r}, the build's commit is {_git_hash8()}"
     assert any(by_message.uid2), "uid2 (the chip's serial) is all zero"
     assert by_message.uid == by_capabilities.uid and list(by_message.uid2) == list(by_capabilities.uid2), (
