@@ -20,7 +20,6 @@ MAVLINK_DIR := $(TOP)/build/protocol/c
 
 CORE_DIR    := $(ARDUINO_DIR)/cores/arduino
 VARIANT_DIR := $(ARDUINO_DIR)/variants/eightanaloginputs
-WIRE_DIR    := $(ARDUINO_DIR)/libraries/Wire/src
 
 CC      := avr-gcc
 CXX     := avr-g++
@@ -32,7 +31,7 @@ ARCH_FLAGS := -mmcu=$(MCU) -DF_CPU=$(F_CPU) -DARDUINO=10807 -DARDUINO_AVR_NANO -
 # -mcall-prologues: functions save and restore registers through one shared routine,
 # less flash for a few cycles per call (docs/performance.md has both).
 COMMON     := $(ARCH_FLAGS) -Os -mcall-prologues -g -flto -ffunction-sections -fdata-sections -MMD -MP \
-              -I$(CORE_DIR) -I$(VARIANT_DIR) -I$(WIRE_DIR) -I$(WIRE_DIR)/utility
+              -I$(CORE_DIR) -I$(VARIANT_DIR)
 # WString.cpp needs DECIMAL_DIG, which avr-libc's float.h lacks.
 ARDUINO_FLAGS := $(COMMON) -w -DDECIMAL_DIG=__DECIMAL_DIG__
 APP_FLAGS     := $(COMMON) -Wall -Wextra -Werror -DBALANCEBOT_BAUD=$(BAUD)UL -I$(BUILD) \
@@ -41,8 +40,7 @@ CFLAGS_C   := -std=gnu11
 CFLAGS_CXX := -std=gnu++11 -fno-exceptions -fno-threadsafe-statics -fno-rtti
 LDFLAGS    := $(ARCH_FLAGS) -Os -mcall-prologues -flto -fuse-linker-plugin -Wl,--gc-sections
 
-ARDUINO_SRC := $(wildcard $(CORE_DIR)/*.c) $(wildcard $(CORE_DIR)/*.cpp) \
-               $(WIRE_DIR)/Wire.cpp $(WIRE_DIR)/utility/twi.c
+ARDUINO_SRC := $(wildcard $(CORE_DIR)/*.c) $(wildcard $(CORE_DIR)/*.cpp)
 ARDUINO_SRC := $(filter-out $(CORE_DIR)/main.cpp,$(ARDUINO_SRC))
 ARDUINO_OBJ := $(patsubst $(ARDUINO_DIR)/%,$(BUILD)/arduino/%.o,$(ARDUINO_SRC))
 APP_SRC     := $(wildcard src/*.c src/*.cpp core/*.c)

@@ -1,5 +1,6 @@
 /* i2c_: register access to the devices on the TWI bus (the chip drivers sit above it).
- * Errors are Wire's endTransmission codes (1..5) or the two below; 0 is success. */
+ * Functions return 0 on success or one of the errors below (the first three are the codes
+ * Arduino's Wire gives for the same conditions). */
 #ifndef I2C_H
 #define I2C_H
 
@@ -10,15 +11,18 @@
 extern "C" {
 #endif
 
-#define I2C_ERR_WRONG_ID 6 /* a device answered with the wrong identity */
-#define I2C_ERR_SHORT    7 /* fewer bytes than requested */
+#define I2C_ERR_ADDR_NACK 2 /* no device answered its address */
+#define I2C_ERR_DATA_NACK 3 /* the device refused a byte written */
+#define I2C_ERR_BUS       4 /* arbitration lost, a bus error or another unexpected state */
+#define I2C_ERR_TIMEOUT   5 /* a bus event took more than 3 ms (a bus held low): the TWI was reset */
+#define I2C_ERR_WRONG_ID  6 /* a device answered with the wrong identity */
 
 /* One register and the value a driver's setup writes into it. */
 typedef struct {
     uint8_t reg, value;
 } i2c_setting_t;
 
-/* Start the bus: 400 kHz, a 3 ms timeout that resets the TWI. */
+/* Start the bus: 400 kHz, the internal pull-ups on; every bus event has a 3 ms timeout. */
 void i2c_begin(void);
 /* Write value into register reg of the device at 7-bit address addr; 0 or the error. */
 uint8_t i2c_write_reg(uint8_t addr, uint8_t reg, uint8_t value);

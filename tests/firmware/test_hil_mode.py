@@ -266,7 +266,8 @@ def test_imu_absent_at_boot_is_reported_and_keeps_motors_off(sim_firmware):
     link, mav, before = boot(sim_firmware)
     with link:
         said = texts(before) + texts(mav.drain(0.3))
-        assert any("IMU absent" in t for t in said), f"no IMU-absent STATUSTEXT at boot: {said}"
+        assert any("IMU absent on I2C (error 2)" in t for t in said), (
+            f"no IMU-absent STATUSTEXT with the address NACK (error 2) at boot: {said}")
         hb = mav.recv_match(["HEARTBEAT"], 2.0)
         assert hb.system_status == mav.dialect.MAV_STATE_CRITICAL, f"HEARTBEAT status {hb.system_status}"
         assert not hb.base_mode & mav.dialect.MAV_MODE_FLAG_SAFETY_ARMED, "armed with no IMU"
