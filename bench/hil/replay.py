@@ -218,10 +218,20 @@ class Replayer:
                 progress(n + 1, total)
 
 
+def check_every_step(recording: Recording, path: Path) -> None:
+    """ReplayError unless the recording holds every step's sample: a robot sending RAW_IMU for
+    every RAW_DIV-th step only (RAW_DIV above 1) leaves out the steps between."""
+    every = recording.params.get("RAW_DIV", 1.0)
+    if recording.source == "RAW_IMU" and every != 1:
+        raise ReplayError(f"{path}: the robot sent RAW_IMU for every {every:g}th step only (RAW_DIV {every:g}), so "
+                          f"the steps between are not in the recording; record with RAW_DIV 1 to replay a ride")
+
+
 def replay_into(path: Path, target: str, *, baud: int, firmware: Path | None, overrides: dict[str, float],
                 tolerance: float = 0.0, progress=None) -> ReplayReport:
     """Replay path into the firmware on target and compare; ReplayError/RideError if it cannot run."""
     recording = read_recording(Path(path))
+    check_every_step(recording, Path(path))
     started = time.monotonic()
     with open_target(target, baud=baud, firmware=firmware) as link:
         replayer = Replayer(Mav(link), recording, tolerance)

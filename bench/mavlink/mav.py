@@ -96,6 +96,16 @@ class Mav:
                 tap("rx", raw)
         return msg
 
+    def listen(self, seconds: float) -> list:
+        """Every message that arrives in `seconds` of wall time (for a sender that never goes
+        quiet, such as normal mode's streams, where drain would not end)."""
+        messages, end = [], time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0:
+            msg = self.recv(left)
+            if msg is not None:
+                messages.append(msg)
+        return messages
+
     def drain(self, quiet_s: float = 0.05) -> list:
         """Every message still coming, until quiet_s passes without one."""
         drained = []

@@ -15,8 +15,8 @@ LIB_PATH = ROOT / "firmware" / "build" / "host" / "libbalance_core.so"
 
 ENKF_N_MAX = 32
 ENKF_NOISE_MEAN, ENKF_NOISE_PLAIN = 0, 1   # enkf_noise_t: draws re-centred per step, plain draws
-PARAM_COUNT = 24
-PARAMS_VERSION = 3   # params.h: the EEPROM image layout
+PARAM_COUNT = 25
+PARAMS_VERSION = 4   # params.h: the EEPROM image layout
 
 
 class ImuRaw(C.Structure):
@@ -69,7 +69,7 @@ class Params(C.Structure):
     _fields_ = [("kf", KalmanParams), ("pid", PidParams)] + [(n, C.c_float) for n in (
         "loop_ms", "filter", "enkf_n", "enkf_seed", "enkf_noise", "tilt_limit_deg", "tilt_resume_deg",
         "hil_timeout_ms", "telem_hz", "att_hz")] + [("hold", SpeedHoldParams)] + [
-        (n, C.c_float) for n in ("cal_gyro_dps", "cal_pitch_deg")]
+        (n, C.c_float) for n in ("cal_gyro_dps", "cal_pitch_deg", "raw_div")]
 
 
 class ParamsInfo(C.Structure):

@@ -33,5 +33,6 @@
 #define DEFAULT_TRIM_TAU    0.2f  /* s, time constant of the speed low-pass */
 #define DEFAULT_CAL_GYRO    0.0f  /* deg/s, gyro pitch-rate offset (MAV_CMD_PREFLIGHT_CALIBRATION) */
 #define DEFAULT_CAL_PITCH   0.0f  /* deg, accelerometer pitch when level (calibration) */
+#define DEFAULT_RAW_DIV     1.0f /* RAW_IMU every RAW_DIV-th step in normal mode (0: off; 1: all, for replay) */
 
 #endif /* DEFAULTS_H */

@@ -21,6 +21,7 @@
 #define flash_strncmp(ram, fl, n) strncmp_P((ram), (fl), (n)) /* RAM string vs flash string */
 #define flash_strcpy(dst, fl)     strcpy_P((dst), (fl))       /* flash string -> RAM */
 #define flash_strncpy(dst, fl, n) strncpy_P((dst), (fl), (n)) /* flash string -> RAM, n bytes */
+#define flash_strlen(fl)          strlen_P(fl)                /* length of a flash string */
 #define FLASH_STR(text)           PSTR(text)                  /* a string literal in flash */
 #else
 #define FLASH_TABLE
@@ -31,6 +32,7 @@
 #define flash_strncmp(ram, fl, n) strncmp((ram), (fl), (n))
 #define flash_strcpy(dst, fl)     strcpy((dst), (fl))
 #define flash_strncpy(dst, fl, n) strncpy((dst), (fl), (n))
+#define flash_strlen(fl)          strlen(fl)
 #define FLASH_STR(text)           (text)
 #endif
 

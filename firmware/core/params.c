@@ -37,32 +37,32 @@ static const params_entry_t params_table[PARAM_COUNT] FLASH_TABLE = {
     ROW("TILT_LIMIT", "deg", REAL32, tilt_limit_deg, DEFAULT_TILT_LIMIT, 5.0f, 90.0f),
     ROW("TILT_RESUME", "deg", REAL32, tilt_resume_deg, DEFAULT_TILT_RESUME, 0.5f, 45.0f),
     ROW("HIL_TIMEOUT", "ms", UINT16, hil_timeout_ms, DEFAULT_HIL_TIMEOUT, 20.0f, 60000.0f),
-    ROW("TELEM_HZ", "Hz", UINT8, telem_hz, DEFAULT_TELEM_HZ, 0.0f, 100.0f),
-    ROW("ATT_HZ", "Hz", UINT8, att_hz, DEFAULT_ATT_HZ, 0.0f, 50.0f),
+    ROW("TELEM_HZ", "Hz", REAL32, telem_hz, DEFAULT_TELEM_HZ, 0.0f, 100.0f),
+    ROW("ATT_HZ", "Hz", REAL32, att_hz, DEFAULT_ATT_HZ, 0.0f, 50.0f),
     ROW("TRIM_RATE", "deg/s", REAL32, hold.rate_dps, DEFAULT_TRIM_RATE, 0.0f, 90.0f),
     ROW("TRIM_BRAKE", "deg", REAL32, hold.brake_deg, DEFAULT_TRIM_BRAKE, 0.0f, 45.0f),
     ROW("TRIM_LIMIT", "deg", REAL32, hold.limit_deg, DEFAULT_TRIM_LIMIT, 0.0f, 30.0f),
     ROW("TRIM_TAU", "s", REAL32, hold.tau_s, DEFAULT_TRIM_TAU, 0.01f, 10.0f),
     ROW("CAL_GYRO", "deg/s", REAL32, cal_gyro_dps, DEFAULT_CAL_GYRO, -100.0f, 100.0f),
     ROW("CAL_PITCH", "deg", REAL32, cal_pitch_deg, DEFAULT_CAL_PITCH, -30.0f, 30.0f),
+    ROW("RAW_DIV", "", UINT8, raw_div, DEFAULT_RAW_DIV, 0.0f, 255.0f),
 };
 
-#define TEXT_LEN 40
-static const char params_texts[PARAMS_STATUS_COUNT][TEXT_LEN] FLASH_TABLE = {
-    "param ok",
-    "refused: unknown name",
-    "refused: NaN or infinite",
-    "refused: out of range",
-    "refused: not an integer",
-    "refused: TILT_RESUME>=TILT_LIMIT",
-    "param image buffer too small",
-    "EEPROM blank: defaults loaded",
-    "EEPROM bad magic: defaults loaded",
-    "EEPROM wrong version: defaults loaded",
-    "EEPROM bad CRC: defaults loaded",
-    "EEPROM bad value: defaults loaded",
-    "EEPROM older image: migrated",
-};
+/* The status texts in params_status_t order, each ended by its NUL (a table of fixed rows would
+ * pad each to the longest). */
+static const char params_texts[] FLASH_TABLE = "param ok\0"
+                                               "refused: unknown name\0"
+                                               "refused: NaN or infinite\0"
+                                               "refused: out of range\0"
+                                               "refused: not an integer\0"
+                                               "refused: TILT_RESUME>=TILT_LIMIT\0"
+                                               "param image buffer too small\0"
+                                               "EEPROM blank: defaults loaded\0"
+                                               "EEPROM bad magic: defaults loaded\0"
+                                               "EEPROM wrong version: defaults loaded\0"
+                                               "EEPROM bad CRC: defaults loaded\0"
+                                               "EEPROM bad value: defaults loaded\0"
+                                               "EEPROM older image: migrated";
 
 static void entry_load(uint8_t idx, params_entry_t *e)
 {
@@ -157,10 +157,14 @@ params_status_t params_set(params_t *p, const char *name, float value)
 
 void params_status_text(params_status_t st, char *buf, size_t len)
 {
+    const char *text = params_texts;
+    uint8_t skip;
     if (len == 0) return;
-    if ((unsigned)st >= PARAMS_STATUS_COUNT) st = PARAMS_ERR_UNKNOWN;
-    flash_memcpy(buf, params_texts[st], (len < TEXT_LEN) ? len - 1 : TEXT_LEN - 1);
-    buf[(len < TEXT_LEN) ? len - 1 : TEXT_LEN - 1] = '\0';
+    skip = ((unsigned)st < PARAMS_STATUS_COUNT) ? (uint8_t)st : (uint8_t)PARAMS_ERR_UNKNOWN;
+    while (skip--)
+        text += flash_strlen(text) + 1;
+    flash_strncpy(buf, text, len - 1);
+    buf[len - 1] = '\0';
 }
 
 uint16_t params_crc16(const uint8_t *buf, size_t len)
@@ -209,6 +213,7 @@ static uint8_t image_count(uint8_t version)
     switch (version) {
     case 1: return PARAM_ENKF_NOISE + 5; /* up to ATT_HZ, without ENKF_NOISE */
     case 2: return PARAM_ATT_HZ + 1;
+    case 3: return PARAM_CAL_PITCH + 1;
     case PARAMS_VERSION: return PARAM_COUNT;
     default: return 0;
     }

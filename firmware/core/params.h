@@ -13,7 +13,7 @@
  *   [4 .. 4+4*PARAM_COUNT-1] values as IEEE-754 float32, table order
  *   [last 2] CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF) of all bytes before it.
  * Older images (PARAMS_VERSION 1: 17 values, before ENKF_NOISE; 2: 18 values,
- * before the TRIM_* and CAL_* parameters) are migrated: their values are kept,
+ * before the TRIM_* and CAL_* parameters; 3: 24 values, before RAW_DIV) are migrated: their values are kept,
  * the parameters they did not have take their defaults (PARAMS_EEPROM_MIGRATED).
  * The HAL does the EEPROM I/O; this module only turns params into bytes and back.
  */
@@ -28,7 +28,7 @@
 
 #define PARAMS_NAME_LEN  16 /* MAVLink param_id length, no NUL when full */
 #define PARAMS_UNITS_LEN 12 /* units string incl. NUL */
-#define PARAMS_VERSION   3
+#define PARAMS_VERSION   4
 #define PARAMS_MAGIC0    0x42 /* 'B' */
 #define PARAMS_MAGIC1    0x42 /* 'B' */
 
@@ -65,6 +65,7 @@ enum {
     PARAM_TRIM_TAU,
     PARAM_CAL_GYRO,
     PARAM_CAL_PITCH,
+    PARAM_RAW_DIV,
     PARAM_COUNT
 };
 
@@ -104,6 +105,7 @@ typedef struct {
     speed_hold_params_t hold; /* TRIM_RATE deg/s (0: off), TRIM_BRAKE deg, TRIM_LIMIT deg, TRIM_TAU s */
     float cal_gyro_dps;       /* deg/s, subtracted from the gyro pitch rate */
     float cal_pitch_deg;      /* deg, subtracted from the accelerometer pitch */
+    float raw_div;            /* RAW_IMU every raw_div-th step in normal mode, 0 off */
 } params_t;
 
 /* One table row copied out of flash. */

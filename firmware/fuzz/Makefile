@@ -33,7 +33,7 @@ LDFLAGS   := $(SANITIZE) -Wl,--wrap=balance_step -Wl,--wrap=pid_step -lm
 # host backend of hal.h, the UART's transmitter, the RX interrupt's fast path); the checks
 # and the driver.
 SHIPPED_C   := $(filter-out ../core/core_abi.c,$(wildcard ../core/*.c)) ../src/crc_table.c
-SHIPPED_CXX := $(addprefix ../src/,app.cpp mode_hil.cpp mode_normal.cpp param_store.cpp replies.cpp telemetry.cpp \
+SHIPPED_CXX := $(addprefix ../src/,app.cpp mode_hil.cpp mode_normal.cpp param_store.cpp replies.cpp streams.cpp telemetry.cpp \
                  link.cpp link_rx.cpp)
 STANDIN_CXX := hal_host.cpp uart_host.cpp link_host.cpp
 HARNESS     := host.c checks.c fuzz_target.cpp

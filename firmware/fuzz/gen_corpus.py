@@ -168,6 +168,19 @@ def single_frames(b: Bench) -> dict[str, bytes]:
             0, 2, FIRMWARE_ID, list(ftp_request(3, b"/")))),
         "mission_request_list": b.frame(d.MAVLink_mission_request_list_message(FIRMWARE_ID, FIRMWARE_ID, 0)),
         "mission_request_list_rally": b.frame(d.MAVLink_mission_request_list_message(FIRMWARE_ID, FIRMWARE_ID, 2)),
+        "command_get_interval": b.command(d.MAV_CMD_GET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_BALANCE_STATE),
+        "command_get_interval_other": b.command(d.MAV_CMD_GET_MESSAGE_INTERVAL, 31),
+        "command_set_interval": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_RAW_IMU, 40000),
+        "command_set_interval_off": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE, -1),
+        "command_set_interval_default": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE, 0),
+        "command_set_interval_nan": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_ATTITUDE, math.nan),
+        "command_set_interval_tiny": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, d.MAVLINK_MSG_ID_BALANCE_STATE, 1e-30),
+        "command_set_interval_heartbeat": b.command(d.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 500000),
+        "param_set_rate_tiny": b.param_set(b"TELEM_HZ", 1e-30),
+        "request_data_stream_all": b.frame(d.MAVLink_request_data_stream_message(FIRMWARE_ID, FIRMWARE_ID, 0, 4, 1)),
+        "request_data_stream_stop": b.frame(d.MAVLink_request_data_stream_message(FIRMWARE_ID, FIRMWARE_ID, 10, 4, 0)),
+        "request_data_stream_huge": b.frame(d.MAVLink_request_data_stream_message(FIRMWARE_ID, FIRMWARE_ID, 255,
+                                                                                  65535, 1)),
     }
 
 

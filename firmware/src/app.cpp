@@ -10,6 +10,7 @@
 #include "mode_normal.h"
 #include "param_store.h"
 #include "replies.h"
+#include "streams.h"
 #include "telemetry.h"
 
 params_t app_params;
@@ -128,6 +129,7 @@ static uint8_t command_storage(float action)
         return MAV_RESULT_DENIED;
     }
     balance_init(&app_balance, &app_params);
+    normal_reschedule(); /* the rates may be others now */
     return MAV_RESULT_ACCEPTED;
 }
 
@@ -229,8 +231,8 @@ static uint8_t command_request(float param1, uint8_t reply)
     return MAV_RESULT_ACCEPTED;
 }
 
-/* COMMAND_LONG: HIL mode, parameter storage, calibration, reboot, message requests; answered
- * with COMMAND_ACK. */
+/* COMMAND_LONG: HIL mode, parameter storage, calibration, reboot, message requests, message
+ * intervals; answered with COMMAND_ACK. */
 static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, uint8_t from_component)
 {
     uint8_t result = MAV_RESULT_UNSUPPORTED;
@@ -248,6 +250,8 @@ static void on_command(const mavlink_command_long_t *cmd, uint8_t from_system, u
     case MAV_CMD_REQUEST_PROTOCOL_VERSION:
         result = command_request(cmd->param1, REPLY_PROTOCOL_VERSION);
         break;
+    case MAV_CMD_SET_MESSAGE_INTERVAL: result = streams_set_interval(cmd->param1, cmd->param2); break;
+    case MAV_CMD_GET_MESSAGE_INTERVAL: result = streams_get_interval(cmd->param1); break;
     default: break;
     }
     telemetry_command_ack(cmd->command, result, from_system, from_component);
@@ -305,6 +309,12 @@ static bool handle_message(const link_msg_t *m)
         if (addressed_to_us(m->payload.mission_request_list.target_system,
                             m->payload.mission_request_list.target_component)) {
             telemetry_mission_count_none(m->payload.mission_request_list.mission_type, m->sysid, m->compid);
+        }
+        return false;
+    case LINK_MSG_REQUEST_DATA_STREAM:
+        if (addressed_to_us(m->payload.request_data_stream.target_system,
+                            m->payload.request_data_stream.target_component)) {
+            streams_on_request(&m->payload.request_data_stream);
         }
         return false;
     default: return hil_on_sample(&m->payload.hil_imu); /* LINK_MSG_HIL_IMU */

@@ -133,14 +133,17 @@ static void idle_for_tick(bool wake_on_frame)
     hal_irq_on();
 }
 
-/* Longest sleep of link_idle: one millis tick (1024 us), with 64 us for the main loop's own
- * work after it wakes. */
-#define IDLE_SLEEP_MAX_US (1024L + 64L)
+/* Longest sleep of link_idle: one millis tick (1024 us), with 512 us for the main loop's own
+ * pass after it wakes. At 1,000,000 baud a flood of received frames with replies going out
+ * keeps the RX and UDRE interrupts busy most of the time and a pass takes several times its
+ * own cycles: 64 us let such a pass run up to 172 us past a step's time, and 256 us was the
+ * least that never did (tests/firmware/test_gcs.py's flood). */
+#define IDLE_SLEEP_MAX_US (1024L + 512L)
 
 /* As link_idle while wake_us is more than a tick away; within the last tick, waits awake by
  * reading the clock, so a normal-mode step starts within a few us of its time, not on the
  * first tick after it (which would put steps 9.216 or 10.24 ms apart, outside the 5 % that keeps
- * dt nominal). At most one tick per step is spent awake; Timer0's compare registers are
+ * dt nominal). At most one and a half ticks per step are spent awake; Timer0's compare registers are
  * Arduino's PWM, so no alarm interrupt is used. */
 void link_idle_until_us(uint32_t wake_us, bool wake_on_frame)
 {

@@ -25,6 +25,7 @@ typedef enum {
     LINK_MSG_COMMAND_LONG,
     LINK_MSG_FTP,
     LINK_MSG_MISSION_REQUEST_LIST,
+    LINK_MSG_REQUEST_DATA_STREAM,
     LINK_MSG_COUNT
 } link_msg_id_t;
 
@@ -53,6 +54,7 @@ typedef struct {
         mavlink_command_long_t command_long;
         link_ftp_t ftp;
         mavlink_mission_request_list_t mission_request_list;
+        mavlink_request_data_stream_t request_data_stream;
     } payload;
 } link_msg_t;
 
@@ -73,6 +75,8 @@ void link_idle(void);
  * while a tick comes first, awake for the last tick. A frame the caller put off (wake_on_frame
  * false) then does not turn the wait into a spin. */
 void link_idle_until_us(uint32_t wake_us, bool wake_on_frame);
+/* simavr's UART takes 11 bits a byte, a real one 10 (8N1): the firmware plans with the slower. */
+#define LINK_BITS_PER_BYTE 11UL
 /* The bytes of one MAVLink 2 frame of message NAME (unsigned, payload not trimmed). */
 #define FRAME_BYTES(NAME) (MAVLINK_MSG_ID_##NAME##_LEN + MAVLINK_NUM_NON_PAYLOAD_BYTES)
 /* Send one MAVLink v2 frame (unsigned): payload is mavgen's packed struct of message

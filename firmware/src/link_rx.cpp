@@ -21,15 +21,17 @@ typedef struct {
 /* Only what the firmware receives, in link_msg_id_t's order; any other id ends its frame
  * as an error. The sample comes first: the interrupt's lookup then finds it at once. */
 static const rx_entry_t rx_entries[] FLASH_TABLE = {
-    ENTRY(BALANCE_HIL_IMU), ENTRY(PARAM_REQUEST_READ),     ENTRY(PARAM_REQUEST_LIST),   ENTRY(PARAM_SET),
-    ENTRY(COMMAND_LONG),    ENTRY(FILE_TRANSFER_PROTOCOL), ENTRY(MISSION_REQUEST_LIST),
+    ENTRY(BALANCE_HIL_IMU),      ENTRY(PARAM_REQUEST_READ),
+    ENTRY(PARAM_REQUEST_LIST),   ENTRY(PARAM_SET),
+    ENTRY(COMMAND_LONG),         ENTRY(FILE_TRANSFER_PROTOCOL),
+    ENTRY(MISSION_REQUEST_LIST), ENTRY(REQUEST_DATA_STREAM),
 };
 /* The full payload length of each, in the same order. */
 static const uint8_t rx_full_lens[] FLASH_TABLE = {
     MAVLINK_MSG_ID_BALANCE_HIL_IMU_LEN,      MAVLINK_MSG_ID_PARAM_REQUEST_READ_LEN,
     MAVLINK_MSG_ID_PARAM_REQUEST_LIST_LEN,   MAVLINK_MSG_ID_PARAM_SET_LEN,
     MAVLINK_MSG_ID_COMMAND_LONG_LEN,         (uint8_t)sizeof(link_ftp_t), /* FTP: only what the NAK needs */
-    MAVLINK_MSG_ID_MISSION_REQUEST_LIST_LEN,
+    MAVLINK_MSG_ID_MISSION_REQUEST_LIST_LEN, MAVLINK_MSG_ID_REQUEST_DATA_STREAM_LEN,
 };
 #define RX_ENTRIES (sizeof(rx_entries) / sizeof(rx_entries[0]))
 static_assert(sizeof(rx_full_lens) == RX_ENTRIES, "one length per received message");

@@ -4,6 +4,7 @@
 #include "mavlink_config.h"
 #include "mode_normal.h"
 #include "replies.h"
+#include "streams.h"
 #include "telemetry.h"
 
 extern "C" {
@@ -20,6 +21,7 @@ static struct {
     uint32_t next_step_us;
     uint32_t next_state_ms;
     uint32_t next_attitude_ms;
+    uint8_t raw_steps;        /* steps since the last RAW_IMU */
     uint8_t imu_error;        /* last I2C error, 0 = IMU present */
     bool imu_verify_due;      /* read the IMU's setup back before the next telemetry */
     uint8_t accel_zero_steps; /* steps in a row whose accelerometer read 0 on every axis */
@@ -79,6 +81,14 @@ static float step_dt_s(uint32_t elapsed_us)
     return (float)(off_us * 20UL > nominal_us ? elapsed_us : nominal_us) * 1e-6f;
 }
 
+/* RAW_IMU of this step's sample when it is the RAW_DIV-th since the last one. */
+static void raw_imu_if_due(uint64_t stamp_us, const imu_raw_t *raw)
+{
+    if (app_params.raw_div <= 0.0f || ++normal.raw_steps < (uint8_t)app_params.raw_div) return;
+    normal.raw_steps = 0;
+    telemetry_raw_imu(stamp_us, raw);
+}
+
 static void step(uint32_t now_us)
 {
     float dt_s = step_dt_s(now_us - normal.clock.last_us); /* last_us: the previous step's */
@@ -99,7 +109,7 @@ static void step(uint32_t now_us)
         app.out_flags = BALANCE_STATUS_IMU_RESET | BALANCE_STATUS_MOTORS_OFF;
         normal.imu_verify_due =
             normal.imu_verify_due || !normal.accel_dead_said; /* configured again right after this step */
-        telemetry_raw_imu(stamp_us, &raw);                    /* what was read, for the record */
+        raw_imu_if_due(stamp_us, &raw);                       /* what was read, for the record */
         hal_step_mark(HAL_MARK_DISCARD);
         return;
     }
@@ -107,7 +117,7 @@ static void step(uint32_t now_us)
     normal.accel_dead_said = false;
     app_run_step(&raw, dt_s, 0, true);
     app.out_time_us = stamp_us;
-    telemetry_raw_imu(stamp_us, &raw);
+    raw_imu_if_due(stamp_us, &raw);
     hal_step_mark(HAL_MARK_CLOSE);
 }
 
@@ -117,7 +127,7 @@ static bool due_ms(uint32_t now_ms, uint32_t *next_ms, float rate_hz)
     if (rate_hz <= 0.0f || (int32_t)(now_ms - *next_ms) < 0) {
         return false;
     }
-    *next_ms = now_ms + (uint32_t)(1000.0f / rate_hz);
+    *next_ms = now_ms + streams_period_ms(rate_hz);
     return true;
 }
 
@@ -132,6 +142,14 @@ void normal_start(uint32_t now_ms)
     normal.next_attitude_ms = now_ms;
     normal.next_step_us = hal_time_us();
     clock64_start(&normal.clock, normal.next_step_us, normal.next_step_us);
+}
+
+void normal_reschedule(void)
+{
+    uint32_t now_ms = hal_time_ms();
+    normal.next_state_ms = now_ms;
+    normal.next_attitude_ms = now_ms;
+    normal.raw_steps = 0;
 }
 
 void normal_enter(void)

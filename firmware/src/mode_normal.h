@@ -1,6 +1,7 @@
 /* normal_: normal mode, the robot on its own. Every LOOP_MS the IMU is read over I2C and
- * one balance step runs; RAW_IMU goes out for every sample used (so a ride on the robot
- * can be replayed), BALANCE_STATE at TELEM_HZ, ATTITUDE at ATT_HZ. The IMU's setup is read
+ * one balance step runs; RAW_IMU goes out for every RAW_DIV-th sample used (by default every
+ * one, so a ride on the robot can be replayed), BALANCE_STATE at TELEM_HZ, ATTITUDE at ATT_HZ
+ * (streams.h). The IMU's setup is read
  * back once a second and repaired when a supply dip lost it. Application internal. */
 #ifndef MODE_NORMAL_H
 #define MODE_NORMAL_H
@@ -14,6 +15,8 @@ void normal_begin(void);
 void normal_start(uint32_t now_ms);
 /* Back from HIL mode: the schedule restarts now and the IMU's setup is read back first. */
 void normal_enter(void);
+/* A rate changed: BALANCE_STATE and ATTITUDE are due now, RAW_IMU counts its steps afresh. */
+void normal_reschedule(void);
 /* Run the step if due at now_us (hal_time_us), then the IMU check or the periodic telemetry. */
 void normal_run(uint32_t now_us, uint32_t now_ms);
 /* Read the IMU's setup back before the next telemetry (once a second, with the HEARTBEAT). */

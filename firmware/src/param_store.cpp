@@ -4,7 +4,9 @@
 #include "app_state.h"
 #include "hal.h"
 #include "param_store.h"
+#include "mode_normal.h"
 #include "replies.h"
+#include "streams.h"
 #include "telemetry.h"
 
 #define EEPROM_PARAMS_ADDR 0
@@ -39,24 +41,80 @@ void param_store_on_request_read(const mavlink_param_request_read_t *req)
     }
 }
 
+/* Write n's decimal digits at text (subtractions: the AVR has no divide); the digits written. */
+static uint8_t put_decimal(char *text, uint16_t n)
+{
+    static const uint16_t powers[] FLASH_TABLE = {10000, 1000, 100, 10, 1};
+    uint8_t len = 0;
+    for (uint8_t i = 0; i < 5; i++) {
+        uint16_t power = flash_read_word(&powers[i]);
+        char digit = '0';
+        while (n >= power) {
+            n -= power;
+            digit++;
+        }
+        if (digit != '0' || len != 0 || power == 1) text[len++] = digit;
+    }
+    return len;
+}
+
+/* "refused: streams N B/s > M" (M: the streams' share of the link, streams.h) at text. */
+static void link_refusal_text(char *text, uint32_t needed_bytes_per_s)
+{
+    flash_strcpy(text, FLASH_STR("refused: streams "));
+    text += strlen(text);
+    text += put_decimal(text, needed_bytes_per_s < 0xFFFFu ? (uint16_t)needed_bytes_per_s : 0xFFFFu);
+    flash_strcpy(text, FLASH_STR(" B/s > "));
+    text += strlen(text);
+    text[put_decimal(text, STREAMS_BUDGET_BYTES_PER_S < 0xFFFFu ? (uint16_t)STREAMS_BUDGET_BYTES_PER_S
+                                                                : 0xFFFFu)] = '\0';
+}
+
+/* STATUSTEXT "NAME: reason": the table's status st, or the link's refusal when st is OK. */
+static void say_refused(const char *name, params_status_t st, uint32_t needed_bytes_per_s)
+{
+    char text[MAVLINK_MSG_STATUSTEXT_FIELD_TEXT_LEN + 1];
+    strncpy(text, name, PARAMS_NAME_LEN);
+    text[PARAMS_NAME_LEN] = '\0';
+    size_t used = strlen(text);
+    text[used++] = ':';
+    text[used++] = ' ';
+    if (st == PARAMS_OK) {
+        link_refusal_text(text + used, needed_bytes_per_s);
+    } else {
+        params_status_text(st, text + used, sizeof(text) - used);
+    }
+    telemetry_statustext(MAV_SEVERITY_WARNING, text);
+}
+
+bool param_store_set(uint8_t index, float value)
+{
+    uint32_t before = streams_bytes_per_s();
+    float old = params_get(&app_params, index);
+    params_status_t st = params_set_index(&app_params, index, value);
+    uint32_t after = streams_bytes_per_s();
+    bool over_link = st == PARAMS_OK && after > STREAMS_BUDGET_BYTES_PER_S && after > before;
+    replies_owe_param(index); /* the echo carries the new value, or the unchanged one */
+    if (st == PARAMS_OK && !over_link) {
+        if (streams_is_rate(index)) normal_reschedule();
+        return true;
+    }
+    if (over_link) params_set_index(&app_params, index, old); /* a value it held: taken back as it was */
+    params_info_t info;
+    params_info(index, &info);
+    say_refused(info.name, st, after);
+    return false;
+}
+
 void param_store_on_set(const mavlink_param_set_t *req)
 {
     char name[17];
     param_name(name, req->param_id);
     int16_t i = params_index(name);
-    params_status_t st = params_set(&app_params, name, req->param_value);
-    if (st != PARAMS_OK) {
-        char text[MAVLINK_MSG_STATUSTEXT_FIELD_TEXT_LEN + 1];
-        strncpy(text, name, PARAMS_NAME_LEN);
-        text[PARAMS_NAME_LEN] = '\0';
-        size_t used = strlen(text);
-        text[used++] = ':';
-        text[used++] = ' ';
-        params_status_text(st, text + used, sizeof(text) - used);
-        telemetry_statustext(MAV_SEVERITY_WARNING, text);
-    }
-    if (i >= 0) {
-        replies_owe_param((uint8_t)i); /* the echo carries the new value, or the unchanged one */
+    if (i < 0) {
+        say_refused(name, PARAMS_ERR_UNKNOWN, 0);
+    } else {
+        param_store_set((uint8_t)i, req->param_value);
     }
 }
 

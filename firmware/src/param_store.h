@@ -17,7 +17,11 @@ void param_store_send(uint8_t index);
 void param_store_on_request_list(void);
 /* PARAM_REQUEST_READ: by name, or by index when index >= 0. */
 void param_store_on_request_read(const mavlink_param_request_read_t *req);
-/* PARAM_SET: validate and set, always answer with the (new or unchanged) value. */
+/* Set parameter index to value unless the table refuses it or it takes the streams over
+ * their share of the link (streams.h); a STATUSTEXT "NAME: reason" says why not. Either way
+ * the PARAM_VALUE with the value it now has is owed. True when set. */
+bool param_store_set(uint8_t index, float value);
+/* PARAM_SET: validate and set (param_store_set), always answer with the (new or unchanged) value. */
 void param_store_on_set(const mavlink_param_set_t *req);
 /* Load the parameters from EEPROM (defaults when the image is bad); returns why not OK. */
 params_status_t param_store_load_quietly(void);

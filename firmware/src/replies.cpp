@@ -1,6 +1,7 @@
 /* replies_: the background replies (see replies.h). */
 #include "replies.h"
 #include "app_state.h"
+#include "streams.h"
 #include "hal.h"
 #include "mavlink_config.h"
 #include "mode_normal.h"
@@ -12,8 +13,6 @@ static_assert(PARAM_COUNT <= 32, "the owed parameters are a 32-bit mask");
 
 /* What the UART may still hold when a step starts: the step queues its RAW_IMU at its end. */
 #define QUEUED_AT_STEP_MAX ((uint8_t)(UART_TX_BUFFER_BYTES - 1 - FRAME_BYTES(RAW_IMU)))
-/* simavr's UART takes 11 bits a byte, a real one 10: plan with the slower. */
-#define BITS_PER_BYTE 11UL
 
 static struct {
     uint32_t params; /* bit i: PARAM_VALUE i owed */
@@ -37,7 +36,7 @@ void replies_owe_all_params(void)
 
 /* Bytes per microsecond in 1/65536 units: a multiply and a shift, not a 32-bit divide (some
  * 600 cycles, and the main loop asks several times a pass). */
-#define BYTES_PER_US_Q16 ((uint32_t)(BALANCEBOT_BAUD * 65536ULL / (BITS_PER_BYTE * 1000000ULL)))
+#define BYTES_PER_US_Q16 ((uint32_t)(BALANCEBOT_BAUD * 65536ULL / (LINK_BITS_PER_BYTE * 1000000ULL)))
 static_assert(BYTES_PER_US_Q16 > 0 && BYTES_PER_US_Q16 * 100000ULL < 0xFFFFFFFFULL,
               "the drain estimate must fit 32 bits for the longest LOOP_MS (100 ms)");
 
@@ -94,6 +93,13 @@ __attribute__((noinline)) void replies_service(void)
             if (!replies_link_has_room(FRAME_BYTES(PROTOCOL_VERSION), now_us)) return;
             owed.what &= (uint8_t)~REPLY_PROTOCOL_VERSION;
             telemetry_protocol_version();
+        } else {
+            uint8_t s = 0;
+            while (!(owed.what & REPLY_MESSAGE_INTERVAL(s)))
+                s++; /* the only bits left */
+            if (!replies_link_has_room(FRAME_BYTES(MESSAGE_INTERVAL), now_us)) return;
+            owed.what &= (uint8_t)~REPLY_MESSAGE_INTERVAL(s);
+            streams_send_interval(s);
         }
     }
 }

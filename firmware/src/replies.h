@@ -12,6 +12,8 @@
 
 #define REPLY_AUTOPILOT_VERSION 0x01u
 #define REPLY_PROTOCOL_VERSION  0x02u
+/* MESSAGE_INTERVAL of stream s (streams.h's STREAM_*: bits 2..5). */
+#define REPLY_MESSAGE_INTERVAL(s) ((uint8_t)(0x04u << (s)))
 
 /* Owe the replies in the REPLY_* mask `what`. */
 void replies_owe(uint8_t what);

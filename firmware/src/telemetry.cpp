@@ -132,6 +132,14 @@ void telemetry_attitude(uint32_t time_ms, float pitch_rad, float pitch_rate_rad_
     SEND(ATTITUDE, m);
 }
 
+void telemetry_message_interval(uint16_t msgid, int32_t interval_us)
+{
+    mavlink_message_interval_t m;
+    m.interval_us = interval_us;
+    m.message_id = msgid;
+    SEND(MESSAGE_INTERVAL, m);
+}
+
 #define CAPABILITIES                                                                     \
     ((uint64_t)(MAV_PROTOCOL_CAPABILITY_MAVLINK2 | MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT | \
                 MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST))

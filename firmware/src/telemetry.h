@@ -39,6 +39,8 @@ void telemetry_ftp_nak(const uint8_t *request, uint8_t error, uint8_t target_sys
                        uint8_t target_component);
 /* MISSION_COUNT of 0 items of mission_type: the robot has no missions, fences or rally points. */
 void telemetry_mission_count_none(uint8_t mission_type, uint8_t target_system, uint8_t target_component);
+/* MESSAGE_INTERVAL: message msgid goes every interval_us (-1: not sent). */
+void telemetry_message_interval(uint16_t msgid, int32_t interval_us);
 /* ATTITUDE with pitch = the filter estimate (rad) and pitch rate (rad/s); time in ms since boot. */
 void telemetry_attitude(uint32_t time_ms, float pitch_rad, float pitch_rate_rad_s);
 

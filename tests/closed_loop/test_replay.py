@@ -83,6 +83,20 @@ def test_robot_recording_replays_from_raw_imu(recorded, firmware, tmp_path):
     assert report.passed and report.compared == 200, f"robot replay: {report.first_divergence}, {report.compared}"
 
 
+def test_robot_recording_without_every_step_is_refused(recorded, tmp_path):
+    """RAW_DIV 4 (RAW_IMU every 4th step, a ground station's slower stream) cannot be replayed step by step."""
+    every_step, robot = tmp_path / "every_step.tlog", tmp_path / "robot.tlog"
+    _as_robot_recording(recorded, every_step)
+    d = protocol.dialect()
+    every_4th = d.MAVLink_param_value_message(b"RAW_DIV", 4.0, d.MAV_PARAM_TYPE_UINT8, 25, 24)
+    with TlogWriter(robot) as log:
+        for record in TlogReader(every_step):
+            log.write(record.time_us, record.frame)
+        log.write(record.time_us, every_4th.pack(d.MAVLink(None, srcSystem=1, srcComponent=1)))
+    with pytest.raises(ReplayError, match=r"every 4th step only \(RAW_DIV 4\).*record with RAW_DIV 1"):
+        _replay(robot, None)
+
+
 def test_robot_clock_jitter_gets_the_dt_the_firmware_used(recorded, firmware, tmp_path):
     """Normal mode uses LOOP_MS as dt within 5 %: the replay rebuilds the same dts from jittered stamps."""
     robot = tmp_path / "robot.tlog"

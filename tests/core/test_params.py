@@ -18,7 +18,7 @@ REAL32, UINT8, UINT16, INT32 = 9, 1, 3, 6
 SEED_CODE = {**PAPER, "LOOP_MS": 10, "FILTER": 1, "ENKF_N": 16, "TILT_LIMIT": 45, "HIL_TIMEOUT": 250}
 MEASURED = {"Q_GYRO", "TRIM_RATE"}     # the defaults that differ from the paper's, by measurement (docs/results.md)
 REQUIRED = set(SEED_CODE) | {"ENKF_SEED", "ENKF_NOISE", "TILT_RESUME", "TELEM_HZ", "ATT_HZ", "TRIM_RATE", "TRIM_BRAKE",
-                         "TRIM_LIMIT", "TRIM_TAU", "CAL_GYRO", "CAL_PITCH"}
+                         "TRIM_LIMIT", "TRIM_TAU", "CAL_GYRO", "CAL_PITCH", "RAW_DIV"}
 
 
 def info(core, i: int) -> ParamsInfo:
@@ -56,9 +56,9 @@ def test_table_rows_are_consistent(core):
 
 def test_integer_parameters_have_integer_types(core):
     t = table(core)
-    for name in ("LOOP_MS", "FILTER", "ENKF_N", "ENKF_SEED", "ENKF_NOISE", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"):
+    for name in ("LOOP_MS", "FILTER", "ENKF_N", "ENKF_SEED", "ENKF_NOISE", "HIL_TIMEOUT", "RAW_DIV"):
         assert t[name].type != REAL32, f"{name} should have an integer MAVLink type"
-    for name in ("Q_ANGLE", "PID_P", "TILT_LIMIT"):
+    for name in ("Q_ANGLE", "PID_P", "TILT_LIMIT", "TELEM_HZ", "ATT_HZ"):  # rates: any message interval
         assert t[name].type == REAL32, f"{name} should be REAL32"
     assert (t["ENKF_N"].min, t["ENKF_N"].max) == (2, 32), "ENKF_N range must be 2..32"
     assert (t["ENKF_NOISE"].min, t["ENKF_NOISE"].default, t["ENKF_NOISE"].max) == (0, 0, 1), (
@@ -112,13 +112,19 @@ def test_unknown_index_refused(core, defaults):
     assert core.params_info(PARAM_COUNT, C.byref(ParamsInfo())) == UNKNOWN
 
 
+STATUS_COUNT = MIGRATED + 1   # params.h: PARAMS_STATUS_COUNT
+
+
+def status_text(core, st: int) -> str:
+    buf = C.create_string_buffer(50)
+    core.params_status_text(st, buf, 50)
+    return buf.value.decode()
+
+
 def test_status_texts_are_distinct_and_fit_statustext(core):
-    texts = []
-    for st in range(12):
-        buf = C.create_string_buffer(50)
-        core.params_status_text(st, buf, 50)
-        texts.append(buf.value.decode())
-    assert len(set(texts)) == 12 and all(texts), f"status texts not distinct: {texts}"
+    texts = [status_text(core, st) for st in range(STATUS_COUNT)]
+    assert len(set(texts)) == STATUS_COUNT and all(texts), f"status texts not distinct: {texts}"
+    assert status_text(core, STATUS_COUNT) == texts[UNKNOWN], "a status out of range must read as unknown"
     assert all(len(t) <= 49 for t in texts), "STATUSTEXT holds 50 chars"
     # a refusal goes out as "NAME: text": it must fit after the longest name
     longest = max(len(name) for name in table(core))
@@ -211,6 +217,7 @@ def test_short_buffers_refused(core, defaults):
 V1_NAMES = ["Q_ANGLE", "Q_GYRO", "R_ANGLE", "PID_P", "PID_I", "PID_D", "PID_K", "PID_GUARD", "LOOP_MS", "FILTER",
             "ENKF_N", "ENKF_SEED", "TILT_LIMIT", "TILT_RESUME", "HIL_TIMEOUT", "TELEM_HZ", "ATT_HZ"]
 V2_NAMES = V1_NAMES[:12] + ["ENKF_NOISE"] + V1_NAMES[12:]
+V3_NAMES = V2_NAMES + ["TRIM_RATE", "TRIM_BRAKE", "TRIM_LIMIT", "TRIM_TAU", "CAL_GYRO", "CAL_PITCH"]
 
 
 def old_image(core, version: int, names: list[str], values: dict[str, float]) -> bytes:
@@ -223,7 +230,7 @@ def old_image(core, version: int, names: list[str], values: dict[str, float]) ->
     return body + crc.to_bytes(2, "little") + b"\xff" * (IMAGE_SIZE - len(body) - 2)
 
 
-@pytest.mark.parametrize("version,names", [(1, V1_NAMES), (2, V2_NAMES)], ids=["v1", "v2"])
+@pytest.mark.parametrize("version,names", [(1, V1_NAMES), (2, V2_NAMES), (3, V3_NAMES)], ids=["v1", "v2", "v3"])
 def test_an_older_image_is_migrated_keeping_its_values(core, defaults, version, names):
     saved = {"PID_P": 1234.5, "TILT_LIMIT": 30.0, "ATT_HZ": 7.0, "ENKF_SEED": 99.0}
     st, p = decode(core, old_image(core, version, names, saved))

@@ -1,5 +1,5 @@
 """What a ground station asks of any MAVLink device, against the real firmware: AUTOPILOT_VERSION,
-PROTOCOL_VERSION, and a parameter list that never makes a control step late.
+PROTOCOL_VERSION, and a parameter list and message intervals that never make a control step late.
 
 The identity tests use the `mav` fixture, so they also run on a real Nano (--bench-target);
 the step-timing tests run the firmware in simavr in normal mode with the emulated IMU.
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 DIALECT_HEADER = ROOT / "build" / "protocol" / "c" / "balancebot" / "balancebot.h"
 AT_REST = (0, 0, 256, 0, 0, 0)
 STEP_US = 10_000
-AUTOPILOT_VERSION, PROTOCOL_VERSION = 148, 300
+AUTOPILOT_VERSION, PROTOCOL_VERSION, BALANCE_STATE = 148, 300, 53102
 
 
 def _git_hash8() -> str:
@@ -93,43 +93,40 @@ def _boot_normal(baud: int) -> tuple[SimLink, Mav]:
     return link, mav
 
 
-def _collect(mav: Mav, seconds: float) -> list:
-    """Every message that arrives in `seconds` of wall time (normal mode never goes quiet)."""
-    messages, end = [], time.monotonic() + seconds
-    while (left := end - time.monotonic()) > 0:
-        msg = mav.recv(left)
-        if msg is not None:
-            messages.append(msg)
-    return messages
-
-
 def _ground_station_session(mav: Mav, seconds: float) -> tuple[list, int]:
     """Ask for the parameter list and the firmware's identity again and again for `seconds` of
-    wall time, as ground stations do on connecting; every message that came, and the lists asked."""
+    wall time, as ground stations do on connecting, and set message intervals and data streams
+    (BALANCE_STATE and ATTITUDE between 10 and 5 Hz; RAW_IMU stays at every step, which the test
+    times the steps by); every message that came, and the rounds asked."""
     d = mav.dialect
     messages: list = []
     asked = 0
     end = time.monotonic() + seconds
     while time.monotonic() < end:
+        interval_us = 100_000 if asked % 2 else 200_000
         mav.send(d.MAVLink_param_request_list_message(1, 1))
         mav.send(d.MAVLink_command_long_message(1, 1, d.MAV_CMD_REQUEST_MESSAGE, 0, AUTOPILOT_VERSION,
                                                 0, 0, 0, 0, 0, 0))
         mav.send(d.MAVLink_command_long_message(1, 1, d.MAV_CMD_REQUEST_MESSAGE, 0, PROTOCOL_VERSION,
                                                 0, 0, 0, 0, 0, 0))
+        mav.send(d.MAVLink_command_long_message(1, 1, d.MAV_CMD_SET_MESSAGE_INTERVAL, 0, BALANCE_STATE,
+                                                interval_us, 0, 0, 0, 0, 0))
+        mav.send(d.MAVLink_request_data_stream_message(1, 1, d.MAV_DATA_STREAM_EXTRA1, 1_000_000 // interval_us, 1))
         asked += 1
-        messages.extend(_collect(mav, 0.25))
-    messages.extend(_collect(mav, 0.5))
+        messages.extend(mav.listen(0.25))
+    messages.extend(mav.listen(0.5))
     return messages, asked
 
 
 @pytest.mark.parametrize("baud", [115200, 1000000])
 def test_a_ground_station_fetching_parameters_never_makes_a_step_late(sim_firmware, baud):
-    """Normal mode at 10 ms: while a ground station asks for the whole parameter list (24
-    PARAM_VALUEs, about 900 bytes) and AUTOPILOT_VERSION four times a second, every step still
-    starts within 1 % of its period and every request is answered in full."""
+    """Normal mode at 10 ms: while a ground station asks for the whole parameter list (25
+    PARAM_VALUEs, about 900 bytes) and AUTOPILOT_VERSION four times a second, and sets message
+    intervals and data streams as often, every step still starts within 1 % of its period and
+    every request is answered in full."""
     link, mav = _boot_normal(baud)
     with link:
-        _collect(mav, 0.2)
+        mav.listen(0.2)
         messages, asked = _ground_station_session(mav, 2.0)
     stamps = [m.time_usec for m in messages if m.get_type() == "RAW_IMU"]
     intervals = Counter(b - a for a, b in zip(stamps, stamps[1:]))
@@ -142,8 +139,35 @@ def test_a_ground_station_fetching_parameters_never_makes_a_step_late(sim_firmwa
     assert not short, f"{baud} baud: {asked} lists asked, these indexes came fewer times: {short}"
     versions = sum(m.get_type() == "AUTOPILOT_VERSION" for m in messages)
     assert versions >= 1, f"{baud} baud: no AUTOPILOT_VERSION for {asked} requests"
-    print(f"\n{baud} baud: {len(stamps) - 1} step intervals {dict(intervals)}, {asked} lists, "
-          f"{sum(values.values())} PARAM_VALUE, {versions} AUTOPILOT_VERSION")
+    taken = sum(m.get_type() == "MESSAGE_INTERVAL" and m.message_id == BALANCE_STATE for m in messages)
+    assert taken == asked, f"{baud} baud: {taken} MESSAGE_INTERVAL replies for {asked} SET_MESSAGE_INTERVAL"
+    print(f"\n{baud} baud: {len(stamps) - 1} step intervals {dict(intervals)}, {asked} rounds, "
+          f"{sum(values.values())} PARAM_VALUE, {versions} AUTOPILOT_VERSION, {taken} MESSAGE_INTERVAL")
+
+
+def test_a_flood_of_frames_at_the_full_line_rate_never_makes_a_step_late(sim_firmware):
+    """Normal mode at 1,000,000 baud: frames for another system as fast as the link takes them
+    (their bytes keep the receive interrupt busy), with the parameter list asked now and then
+    (its replies keep the transmit interrupt busy too), for 3 s: every step within 1 %."""
+    link, mav = _boot_normal(1_000_000)
+    d = mav.dialect
+    not_ours = d.MAVLink_command_long_message(2, 1, d.MAV_CMD_COMPONENT_ARM_DISARM, 0, 1, 0, 0, 0, 0, 0, 0)
+    messages: list = []
+    with link:
+        end = time.monotonic() + 3.0
+        rounds = 0
+        while time.monotonic() < end:
+            for _ in range(40):
+                mav.send(not_ours)
+            if rounds % 10 == 0:
+                mav.send(d.MAVLink_param_request_list_message(1, 1))
+            rounds += 1
+            messages.extend(mav.listen(0.001))
+    stamps = [m.time_usec for m in messages if m.get_type() == "RAW_IMU"]
+    intervals = Counter(b - a for a, b in zip(stamps, stamps[1:]))
+    off = {dt: n for dt, n in intervals.items() if abs(dt - STEP_US) > STEP_US // 100}
+    assert len(stamps) > 300, f"only {len(stamps)} RAW_IMU under the flood"
+    assert not off, f"step intervals off the 10 ms period by more than 1 % under a flood: {off}"
 
 
 FTP_OPEN_FILE_RO, FTP_NAK, FTP_FILE_NOT_FOUND = 4, 129, 10

@@ -362,7 +362,7 @@ PARAM_LIMITS = {   # (min, max, integer) of params.c's table
     "TRIM_RATE": (0.0, 90.0, False), "TRIM_BRAKE": (0.0, 45.0, False), "TRIM_LIMIT": (0.0, 30.0, False),
     "TRIM_TAU": (0.01, 10.0, False), "CAL_GYRO": (-100.0, 100.0, False), "CAL_PITCH": (-30.0, 30.0, False),
     "TILT_LIMIT": (5.0, 90.0, False), "TILT_RESUME": (0.5, 45.0, False), "HIL_TIMEOUT": (20.0, 60000.0, True),
-    "TELEM_HZ": (0.0, 100.0, True), "ATT_HZ": (0.0, 50.0, True),
+    "TELEM_HZ": (0.0, 100.0, False), "ATT_HZ": (0.0, 50.0, False), "RAW_DIV": (0.0, 255.0, True),
 }
 
 

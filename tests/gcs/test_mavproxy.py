@@ -1,4 +1,5 @@
-"""An unmodified MAVProxy (the `test` extra pins 1.8.75) against the real firmware in simavr, normal mode.
+"""An unmodified MAVProxy (the `test` extra pins 1.8.75) against the real firmware in normal mode: in
+simavr with the emulated IMU, or on a real Nano with --bench-target (its device is MAVProxy's --master).
 
 MAVProxy runs as a user runs it, `mavproxy.py --master=PTY --baudrate N --mav20`, with its commands
 typed on stdin: `--cmd` runs before the link is up, and `--non-interactive` stops it reading stdin.
@@ -10,11 +11,13 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import socket
 import subprocess
 import sys
 import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,13 +32,12 @@ except ImportError as error:
     pytest.skip(f"MAVProxy does not import ({error}): pip install -e '.[test]' (pins MAVProxy==1.8.75)",
                 allow_module_level=True)
 
-pytestmark = pytest.mark.sim
-
 AT_REST = (0, 0, 256, 0, 0, 0)   # ax, ay, az (ADXL345, 256 counts/g), gx, gy, gz
 PARAMS_TIMEOUT_S = 30.0          # an FTP attempt that timed out would take some 12 s before PARAM_REQUEST_LIST
 REPLY_TIMEOUT_S = 3.0            # a command's answer; the firmware answers within one 10 ms period
 REFUSAL_TIMEOUT_S = 6.0          # MAVProxy sends a set 3 times, 1 s apart, before it calls it failed
 EXIT_TIMEOUT_S = 5.0
+STREAMRATE_TIMEOUT_S = 5.0       # MAVProxy sends its stream request again on a change, within a second
 # MAVProxy reads @PARAM/param.pck over MAVLink FTP first and gives up after 10 retries of its 1 s timeout
 # (11 to 12 s); a firmware that answers FTP (with the file, or a NACK that sends MAVProxy to
 # PARAM_REQUEST_LIST at once) has every parameter within MAVProxy's next 1 s parameter tick. 5 s is well
@@ -141,23 +143,34 @@ def wait_for_parameters(session: MavproxySession) -> None:
                     f"its output:\n{session.tail()}")
 
 
+@contextmanager
+def firmware_port(bench_target, firmware) -> Iterator[str]:
+    """The firmware's serial port for MAVProxy: a free-running simulated robot at rest (its pty), or
+    the real board's device."""
+    if not bench_target.is_sim:
+        yield bench_target.target
+        return
+    harness = SimHarness(firmware, free_run=True, imu=AT_REST).start()
+    try:
+        yield str(harness.pty_path)
+    finally:
+        harness.stop()
+
+
 @pytest.fixture(scope="module")
 def mavproxy(bench_target, firmware, tmp_path_factory) -> Iterator[MavproxySession]:
-    """MAVProxy on a free-running firmware at rest, after its parameter download; both stopped afterwards."""
+    """MAVProxy on the firmware in normal mode, after its parameter download; both stopped afterwards."""
     script = mavproxy_script()
     if script is None:
         pytest.skip("mavproxy.py not found beside this Python or on PATH: pip install MAVProxy==1.8.75")
     workdir = tmp_path_factory.mktemp("mavproxy")
-    harness = SimHarness(firmware, free_run=True, imu=AT_REST).start()
-    try:
-        session = MavproxySession(mavproxy_command(script, harness.pty_path, bench_target.baud, workdir), workdir)
+    with firmware_port(bench_target, firmware) as port:
+        session = MavproxySession(mavproxy_command(script, Path(port), bench_target.baud, workdir), workdir)
         try:
             wait_for_parameters(session)
             yield session
         finally:
             session.close()
-    finally:
-        harness.stop()
 
 
 def shown_value(session: MavproxySession, name: str) -> float | None:
@@ -255,3 +268,64 @@ def test_parameters_arrive_without_an_ftp_timeout(mavproxy):
     assert took_s < FTP_FREE_DOWNLOAD_S, (
         f"the parameters took {took_s:.1f} s after detection (bound {FTP_FREE_DOWNLOAD_S:.0f} s): MAVProxy "
         f"waited for its FTP timeout first ({ftp_lines}):\n{mavproxy.tail()}")
+
+
+def test_mavproxy_stream_rate_sets_the_firmware_rates(mavproxy):
+    """MAVProxy asks REQUEST_DATA_STREAM ALL at its `streamrate` (4 Hz unless set): the firmware takes it
+    for every stream (RAW_DIV 25 at LOOP_MS 10, TELEM_HZ and ATT_HZ 4) and echoes the parameters, which
+    MAVProxy's table shows; `set streamrate 2` halves them."""
+    loop_ms = shown_value(mavproxy, "LOOP_MS")
+    for rate_hz in (4, 2):
+        if rate_hz != 4:
+            mavproxy.send(f"set streamrate {rate_hz}")
+        steps = round(1000 / (loop_ms * rate_hz))
+        for name, want in (("TELEM_HZ", rate_hz), ("ATT_HZ", rate_hz), ("RAW_DIV", steps)):
+            shown = shown_value_becomes(mavproxy, name, want, STREAMRATE_TIMEOUT_S)
+            assert shown == want, (
+                f"streamrate {rate_hz}: MAVProxy shows {name} {shown}, expected {want}:\n{mavproxy.tail()}")
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def listening(port: int) -> bool:
+    """Whether a socket listens on 127.0.0.1:port (read from /proc: a probe connection would take the
+    bridge's one client)."""
+    wanted = f"0100007F:{port:04X}"
+    rows = Path("/proc/net/tcp").read_text().splitlines()[1:]
+    return any(row.split()[1] == wanted and row.split()[3] == "0A" for row in rows)   # 0A: LISTEN
+
+
+def test_mavproxy_over_a_tcp_bridge_lists_the_parameters(bench_target, firmware, tmp_path):
+    """The bridge docs/firmware.md gives for a ground station on another machine: socat serves the
+    firmware's serial port on TCP, and MAVProxy connects to tcp:HOST:PORT, as QGroundControl's TCP
+    link does, and downloads every parameter."""
+    socat, script = shutil.which("socat"), mavproxy_script()
+    if socat is None or script is None:
+        pytest.skip(f"needs socat (scripts/setup installs it) and mavproxy.py: socat {socat}, mavproxy {script}")
+    port = free_tcp_port()
+    with firmware_port(bench_target, firmware) as device:
+        serial = f"FILE:{device},raw,echo=0" + ("" if bench_target.is_sim else f",b{bench_target.baud}")
+        bridge = subprocess.Popen([socat, f"TCP-LISTEN:{port},bind=127.0.0.1,reuseaddr", serial],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline_s = time.monotonic() + REPLY_TIMEOUT_S
+            while not listening(port) and bridge.poll() is None and time.monotonic() < deadline_s:
+                time.sleep(0.05)
+            assert listening(port), f"socat does not listen on {port}: {bridge.poll()} {bridge.stderr.read()}"
+            command = [sys.executable, str(script), f"--master=tcp:127.0.0.1:{port}", "--mav20",
+                       f"--state-basedir={tmp_path}"]
+            session = MavproxySession(command, tmp_path)
+            try:
+                wait_for_parameters(session)
+                line = session.wait_for(r"Received \d+ parameters", 0)
+                assert f"Received {PARAM_COUNT} parameters" in line.text, f"over TCP: {line.text}\n{session.tail()}"
+            finally:
+                session.close()
+        finally:
+            bridge.terminate()
+            bridge.wait(EXIT_TIMEOUT_S)
+            bridge.stderr.close()
