@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from bench.errors import FirmwareBuildError, HarnessError
+from bench.sim.sensors import SensorChannel
 
 REPO = Path(__file__).resolve().parents[2]
 FIRMWARE_DIR = REPO / "firmware"
@@ -28,6 +29,7 @@ HARNESS_BIN = HARNESS_DIR / "build" / "balancebot-simavr"
 BUILD_DIR = REPO / "build"
 START_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 2.0
+EXIT_WAIT_S = 1.0        # after its output closed: the harness exiting, for its stderr
 SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")   # from libsimavr-dev: the harness builds against it
 
 
@@ -85,14 +87,16 @@ class SimHarness:
                  step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
                  imu: tuple[int, int, int, int, int, int] | None = None,
                  imu_reset_us: int | None = None, imu_reset_chip: str = "both",
-                 extra_args: tuple[str, ...] = ()):
+                 sensors: SensorChannel | None = None, extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
         imu: raw counts (ax, ay, az, gx, gy, gz) that an emulated ITG3200 + ADXL345 on the
         AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent).
         imu_reset_us: at this AVR time the emulated chips ("both", "gyro" or "accel") lose
-        their configuration, as after a supply dip (--imu-reset; needs imu)."""
+        their configuration, as after a supply dip (--imu-reset; needs imu). sensors: a
+        SensorChannel whose bench end then answers each data read of the emulated chips and
+        hears every change of the motor outputs (--sensor-fd; needs imu)."""
         if imu_reset_chip not in ("both", "gyro", "accel"):
             raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
         self.elf = Path(elf)
@@ -104,6 +108,7 @@ class SimHarness:
         self.imu = None if imu is None else tuple(int(v) for v in imu)
         self.imu_reset = None if imu_reset_us is None else (
             f"{int(imu_reset_us)}" + ("" if imu_reset_chip == "both" else f",{imu_reset_chip}"))
+        self.sensors = sensors
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
         self.pty_path: Path | None = None
@@ -135,6 +140,8 @@ class SimHarness:
             cmd += ["--imu", ",".join(str(v) for v in self.imu)]
         if self.imu_reset is not None:
             cmd += ["--imu-reset", self.imu_reset]
+        if self.sensors is not None:
+            cmd += ["--sensor-fd", str(self.sensors.harness_fd)]
         return cmd + list(self.extra_args)
 
     def start(self) -> SimHarness:
@@ -143,8 +150,11 @@ class SimHarness:
             raise FirmwareBuildError(f"firmware ELF {self.elf} not found: build it with make -C firmware")
         build_harness()
         self._workdir = tempfile.TemporaryDirectory(prefix="balancebot-sim-")
+        inherited = () if self.sensors is None else (self.sensors.harness_fd,)
         self.proc = subprocess.Popen(self._command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, preexec_fn=_die_with_parent)
+                                     stderr=subprocess.PIPE, preexec_fn=_die_with_parent, pass_fds=inherited)
+        if self.sensors is not None:
+            self.sensors.handed_over()
         try:
             self.pty_path = Path(self._read_pty_line())
         except HarnessError:
@@ -175,7 +185,12 @@ class SimHarness:
         )
 
     def _stderr_tail(self) -> str:
-        if self.proc is None or self.proc.poll() is None:
+        """The harness's last words, once it has exited (its stdout closes a moment before)."""
+        if self.proc is None:
+            return ""
+        try:
+            self.proc.wait(EXIT_WAIT_S)
+        except subprocess.TimeoutExpired:
             return ""
         return " | ".join(self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-3:])
 

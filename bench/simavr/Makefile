@@ -26,7 +26,7 @@ AVR_MCU    := atmega328p
 AVR_CFLAGS := -mmcu=$(AVR_MCU) -DF_CPU=16000000UL -Os -Wall -Wextra -std=gnu11
 
 HARNESS    := $(BUILD)/balancebot-simavr
-SOURCES    := harness.c ptylink.c avrstats.c bytequeue.c atomicfile.c imu_i2c.c
+SOURCES    := harness.c ptylink.c avrstats.c bytequeue.c atomicfile.c imu_i2c.c sensorlink.c
 OBJECTS    := $(SOURCES:%.c=$(BUILD)/%.o)
 TESTFW     := $(BUILD)/uart_test.elf $(BUILD)/uart_test_115200.elf $(BUILD)/uart_test_bootburst.elf
 

@@ -22,6 +22,8 @@
 #include <unistd.h>
 
 #include <avr_eeprom.h>
+#include <avr_ioport.h>
+#include <avr_timer.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_elf.h>
@@ -31,6 +33,7 @@
 #include "atomicfile.h"
 #include "avrstats.h"
 #include "imu_i2c.h"
+#include "sensorlink.h"
 #include "ptylink.h"
 
 #define PROG "balancebot-simavr"
@@ -75,6 +78,13 @@ enum exit_code {
 #define COM1B1_BIT    0x20
 #define PIN_LEFT_PWM  0x02
 #define PIN_RIGHT_PWM 0x04
+/* The direction pins: D7 = PD7 (left), D8 = PB0 (right). */
+#define REG_DDRD      0x2A
+#define REG_PORTD     0x2B
+#define PIN_LEFT_DIR  0x80
+#define PIN_RIGHT_DIR 0x01
+/* Cycles after a motor register write at which the outputs are read (see motor_changing). */
+#define MOTOR_SETTLE_CYCLES 4
 
 typedef struct options {
 	const char *firmware;     /* --firmware ELF */
@@ -93,6 +103,7 @@ typedef struct options {
 	imu_sample_t imu_sample;  /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
 	uint64_t imu_reset_us;    /* --imu-reset US[,CHIPS]: when its chips lose their setup */
 	int imu_reset_chips;      /* IMU_I2C_*; 0 when no reset is scheduled */
+	int sensor_fd;            /* --sensor-fd: the bench's side channel (sensorlink.h), -1 without */
 } options_t;
 
 typedef struct harness {
@@ -103,7 +114,8 @@ typedef struct harness {
 	int uart_accepting;    /* between XON and XOFF: input may be raised */
 	ptylink_t link;
 	avrstats_t stats;
-	imu_i2c_t imu; /* --imu: ITG3200 + ADXL345 on TWI 0 */
+	imu_i2c_t imu;        /* --imu: ITG3200 + ADXL345 on TWI 0 */
+	sensorlink_t sensors; /* --sensor-fd: the plant's samples in, the motor outputs out */
 	int signal_fd;
 	int exit_signal;     /* SIGTERM/SIGINT/SIGHUP received */
 	int dump_requested;  /* SIGUSR1 received */
@@ -210,6 +222,9 @@ static const char usage_text[] =
 	"                     reading these raw counts (-32768..32767) forever\n"
 	"  --imu-reset US[,gyro|accel]  with --imu: at US us of AVR time the chips (both, or the\n"
 	"                     one named) go back to their power-on registers, as after a supply dip\n"
+	"  --sensor-fd FD     with --imu: the inherited stream socket FD is the bench's side channel:\n"
+	"                     each data read of a chip waits for the bench's sample of that instant,\n"
+	"                     and every change of the motor outputs is reported with its cycle\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -263,6 +278,15 @@ static int parse_imu(const char *text, options_t *opt)
 		p = end + 1;
 	}
 	opt->imu = 1;
+	return 0;
+}
+
+/* Parses a file descriptor number that is open in this process. */
+static int parse_fd(const char *text, int *fd)
+{
+	uint64_t v;
+	if (parse_u64(text, &v) < 0 || v > 1024 || fcntl((int)v, F_GETFD) < 0) return -1;
+	*fd = (int)v;
 	return 0;
 }
 
@@ -322,6 +346,9 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		       "such as 0,0,256,0,0,0, not '%s'",
 		       value);
 		return -1;
+	} else if (!strcmp(name, "sensor-fd") && parse_fd(value, &opt->sensor_fd) < 0) {
+		report("--sensor-fd wants an open file descriptor number such as 3, not '%s'", value);
+		return -1;
 	} else if (!strcmp(name, "imu-reset") && parse_imu_reset(value, opt) < 0) {
 		report("--imu-reset wants microseconds of AVR time, optionally ',gyro' or ',accel', "
 		       "such as 1500000 or 1500000,gyro, not '%s'",
@@ -335,16 +362,25 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
-		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
-		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
-		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
-		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
-		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
-		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
-		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
+		{"firmware", required_argument, 0, 0},
+		{"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},
+		{"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},
+		{"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},
+		{"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0},
+		{"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},
+		{"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},
+		{"imu-reset", required_argument, 0, 0},
+		{"sensor-fd", required_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},
+		{0, 0, 0, 0},
 	};
-	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000};
+	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000, .sensor_fd = -1};
 	int c, index;
 	opterr = 0;
 	while ((c = getopt_long(argc, argv, "h", longopts, &index)) != -1) {
@@ -805,6 +841,57 @@ static unsigned pin_duty(const avr_t *avr, uint8_t com_bit, uint16_t ocr_addr, u
 	return (avr->data[REG_DDRB] & avr->data[REG_PORTB] & pin) ? 255u : 0u;
 }
 
+/* --sensor-fd: a chip's data read begins; its sample for this instant comes from the bench. */
+static void on_imu_data_read(imu_i2c_t *imu, int chip, void *param)
+{
+	harness_t *h = param;
+	imu_sample_t sample;
+	if (sensorlink_read(&h->sensors, chip, h->avr->cycle, &sample) == 0) imu_i2c_set_sample(imu, &sample);
+}
+
+/* --sensor-fd: what the H-bridge sees, each side's duty (0..255) and direction pin, reported
+ * when it changed. */
+static void report_motors(harness_t *h)
+{
+	avr_t *avr = h->avr;
+	uint8_t left = (uint8_t)pin_duty(avr, COM1A1_BIT, REG_OCR1AL, PIN_LEFT_PWM);
+	uint8_t right = (uint8_t)pin_duty(avr, COM1B1_BIT, REG_OCR1BL, PIN_RIGHT_PWM);
+	uint8_t dirs = (uint8_t)(((avr->data[REG_DDRD] & avr->data[REG_PORTD] & PIN_LEFT_DIR) ? 1 : 0) |
+				 ((avr->data[REG_DDRB] & avr->data[REG_PORTB] & PIN_RIGHT_DIR) ? 2 : 0));
+	sensorlink_motor(&h->sensors, left, right, dirs, avr->cycle);
+}
+
+static avr_cycle_count_t on_motor_settled(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+	(void)avr;
+	(void)when;
+	report_motors(param);
+	return 0; /* one-shot */
+}
+
+/* A motor register is being written: the outputs are read MOTOR_SETTLE_CYCLES later, once
+ * every handler of the write has run (one report for a burst of writes). */
+static void motor_changing(harness_t *h)
+{
+	avr_cycle_timer_register(h->avr, MOTOR_SETTLE_CYCLES, on_motor_settled, h);
+}
+
+/* A PWM compare value or a motor pin changed (timer and port IRQs). */
+static void on_motor_irq(avr_irq_t *irq, uint32_t value, void *param)
+{
+	(void)irq;
+	(void)value;
+	motor_changing(param);
+}
+
+/* TCCR1A (a PWM output connected or disconnected: analogWrite of 0 or 255) or the low byte
+ * of OCR1A/OCR1B (which completes a 16-bit compare write) written. */
+static void on_motor_register_write(avr_t *avr, avr_io_addr_t addr, uint8_t value, void *param)
+{
+	avr->data[addr] = value; /* the timer's own handler runs first and writes it too */
+	motor_changing(param);
+}
+
 /* Samples both motor pins (every service interval: a command held for a control step is seen). */
 static void sample_motor_pins(harness_t *h)
 {
@@ -837,7 +924,7 @@ static void service(harness_t *h)
 /* True when the run loop should stop for a reason other than the firmware. */
 static int should_stop(const harness_t *h)
 {
-	return h->exit_signal || h->link.closed || h->out_of_memory ||
+	return h->exit_signal || h->link.closed || h->out_of_memory || h->sensors.failed ||
 	       (h->opt.max_cycles && h->avr->cycle >= h->opt.max_cycles);
 }
 
@@ -908,6 +995,36 @@ static int run_emulation(harness_t *h)
 /* ---- main ------------------------------------------------------------------------------- */
 
 /* Builds the AVR, the pty and the stats; returns 0, or the exit code of the failure. */
+/* --sensor-fd: the IMU's data reads ask the bench, and the motor registers report to it. */
+static int connect_sensors(harness_t *h)
+{
+	if (!h->opt.imu) {
+		report("--sensor-fd needs --imu: the bench's samples are read from the emulated chips");
+		return -1;
+	}
+	h->sensors.fd = h->opt.sensor_fd;
+	h->imu.on_data_read = on_imu_data_read;
+	h->imu.on_data_read_param = h;
+	/* IRQs where simavr raises them (it has only four shared write hooks), and write hooks on
+	 * the three registers whose writes raise none at the right time: TCCR1A's COM bits and the
+	 * low bytes of the compare registers (simavr raises the PWM IRQs on the high byte) */
+	avr_irq_register_notify(avr_io_getirq(h->avr, AVR_IOCTL_TIMER_GETIRQ('1'), TIMER_IRQ_OUT_PWM0), on_motor_irq,
+				h);
+	avr_irq_register_notify(avr_io_getirq(h->avr, AVR_IOCTL_TIMER_GETIRQ('1'), TIMER_IRQ_OUT_PWM1), on_motor_irq,
+				h);
+	static const struct {
+		char port;
+		int pin;
+	} pins[] = {{'B', 0}, {'B', 1}, {'B', 2}, {'D', 7}}; /* right dir, left PWM, right PWM, left dir */
+	for (size_t i = 0; i < sizeof(pins) / sizeof(pins[0]); i++)
+		avr_irq_register_notify(avr_io_getirq(h->avr, AVR_IOCTL_IOPORT_GETIRQ(pins[i].port), pins[i].pin),
+					on_motor_irq, h);
+	avr_register_io_write(h->avr, REG_TCCR1A, on_motor_register_write, h);
+	avr_register_io_write(h->avr, REG_OCR1AL, on_motor_register_write, h);
+	avr_register_io_write(h->avr, REG_OCR1BL, on_motor_register_write, h);
+	return 0;
+}
+
 static int setup(harness_t *h)
 {
 	h->link.master_fd = -1;
@@ -925,6 +1042,7 @@ static int setup(harness_t *h)
 		report("the %s core has no TWI for --imu", h->opt.mcu);
 		return EXIT_USAGE;
 	}
+	if (h->opt.sensor_fd >= 0 && connect_sensors(h) < 0) return EXIT_USAGE;
 	if (h->opt.imu_reset_chips)
 		imu_i2c_reset_at(&h->imu, ns_to_cycles(h->avr, (int64_t)(h->opt.imu_reset_us * 1000u)),
 				 h->opt.imu_reset_chips);

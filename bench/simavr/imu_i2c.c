@@ -97,6 +97,13 @@ static void answer(imu_i2c_t *imu, uint8_t msg, uint8_t addr, uint8_t data)
 	avr_raise_irq(imu->to_avr, avr_twi_irq_msg(msg, addr, data));
 }
 
+/* The chip's register pointer is on its data registers. */
+static int on_data_registers(const imu_i2c_t *imu, const imu_chip_t *chip)
+{
+	if (chip == &imu->accel) return chip->pointer >= ADXL_DATAX0 && chip->pointer <= ADXL_DATAZ1;
+	return chip->pointer >= ITG_GYRO_XOUT_H && chip->pointer <= ITG_GYRO_ZOUT_L;
+}
+
 /* A START with its address byte: select and ACK one of our chips, or stay silent (NACK). */
 static void on_start(imu_i2c_t *imu, uint8_t address_byte)
 {
@@ -104,6 +111,9 @@ static void on_start(imu_i2c_t *imu, uint8_t address_byte)
 	if (!imu->selected) return;
 	imu->reading = address_byte & 1;
 	imu->pointer_next = !imu->reading;
+	if (imu->reading && imu->on_data_read && on_data_registers(imu, imu->selected))
+		imu->on_data_read(imu, imu->selected == &imu->gyro ? IMU_I2C_GYRO : IMU_I2C_ACCEL,
+				  imu->on_data_read_param);
 	answer(imu, TWI_COND_ACK, address_byte, 1);
 }
 

@@ -39,7 +39,11 @@ typedef struct imu_i2c {
 	avr_irq_t *to_avr;    /* the TWI's TWI_IRQ_INPUT: our ACKs and read bytes */
 	imu_sample_t sample;  /* what the chips measure once configured */
 	avr_t *avr;
-	int reset_chips;           /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
+	int reset_chips; /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
+	/* Called when a read of a chip's data registers begins (its SLA+R with the register
+	 * pointer on them), before the first byte: a hook may put that instant's sample in. */
+	void (*on_data_read)(struct imu_i2c *imu, int chip, void *param);
+	void *on_data_read_param;
 	uint64_t accel_data_cycle; /* the ADXL345's first data after leaving standby, in AVR cycles */
 } imu_i2c_t;
 
