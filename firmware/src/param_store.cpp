@@ -58,10 +58,10 @@ static uint8_t put_decimal(char *text, uint16_t n)
     return len;
 }
 
-/* "refused: streams N B/s > M" (M: the streams' share of the link, streams.h) at text. */
-static void link_refusal_text(char *text, uint32_t needed_bytes_per_s)
+/* The flash string `prefix`, then "N B/s > M" (M: the streams' share of the link, streams.h), at text. */
+static void streams_text(char *text, const char *prefix_in_flash, uint32_t needed_bytes_per_s)
 {
-    flash_strcpy(text, FLASH_STR("refused: streams "));
+    flash_strcpy(text, prefix_in_flash);
     text += strlen(text);
     text += put_decimal(text, needed_bytes_per_s < 0xFFFFu ? (uint16_t)needed_bytes_per_s : 0xFFFFu);
     flash_strcpy(text, FLASH_STR(" B/s > "));
@@ -80,7 +80,7 @@ static void say_refused(const char *name, params_status_t st, uint32_t needed_by
     text[used++] = ':';
     text[used++] = ' ';
     if (st == PARAMS_OK) {
-        link_refusal_text(text + used, needed_bytes_per_s);
+        streams_text(text + used, FLASH_STR("refused: streams "), needed_bytes_per_s);
     } else {
         params_status_text(st, text + used, sizeof(text) - used);
     }
@@ -127,9 +127,16 @@ params_status_t param_store_load_quietly(void)
 
 void param_store_report(params_status_t st)
 {
+    char text[MAVLINK_MSG_STATUSTEXT_FIELD_TEXT_LEN + 1];
     if (st != PARAMS_OK) {
-        char text[MAVLINK_MSG_STATUSTEXT_FIELD_TEXT_LEN + 1];
         params_status_text(st, text, sizeof(text));
+        telemetry_statustext(MAV_SEVERITY_WARNING, text);
+    }
+    /* an image saved by a build at a faster baud rate can hold rates this link cannot carry:
+     * they stay (the streams then slip), and the ground station is told */
+    uint32_t needed = streams_bytes_per_s();
+    if (needed > STREAMS_BUDGET_BYTES_PER_S) {
+        streams_text(text, FLASH_STR("streams exceed the link: "), needed);
         telemetry_statustext(MAV_SEVERITY_WARNING, text);
     }
 }

@@ -25,7 +25,8 @@ bool param_store_set(uint8_t index, float value);
 void param_store_on_set(const mavlink_param_set_t *req);
 /* Load the parameters from EEPROM (defaults when the image is bad); returns why not OK. */
 params_status_t param_store_load_quietly(void);
-/* STATUSTEXT for an EEPROM image that was not loaded ("EEPROM ...: defaults loaded"). */
+/* STATUSTEXT for an EEPROM image that was not loaded ("EEPROM ...: defaults loaded"), and one
+ * when the rates it holds take the streams over their share of the link. */
 void param_store_report(params_status_t st);
 /* Load from EEPROM and report a bad image. */
 void param_store_load(void);
