@@ -130,8 +130,10 @@ class PlantOnGrid:
             self.error = RideError(f"the plant failed in the sensor-level ride: {error}")
 
 
-def run_sensor_ride(spec: RideSpec, grid_s: float = GRID_S) -> SensorRide:
-    """Ride spec's robot and scenario at sensor level in simavr; RideError when it cannot run."""
+def run_sensor_ride(spec: RideSpec, grid_s: float = GRID_S, *, imu_swap_bytes: bool = False) -> SensorRide:
+    """Ride spec's robot and scenario at sensor level in simavr; RideError when it cannot run.
+    imu_swap_bytes: the emulated chips' data registers in the other byte order (a driver
+    defect that only this level can show: the HIL level hands the firmware its counts whole)."""
     if spec.target != "sim":
         raise RideError("a sensor-level ride needs the simulated target: the bench feeds the emulated I2C chips")
     scenario = load_scenario(spec.scenario)
@@ -143,7 +145,8 @@ def run_sensor_ride(spec: RideSpec, grid_s: float = GRID_S) -> SensorRide:
         ride.params = save_parameters(elf, ride_params(spec, scenario), eeprom)
         channel = SensorChannel()
         serve = PlantOnGrid(channel, plant_for(spec, scenario), duration_s, grid_s)
-        harness = SimHarness(elf, eeprom=eeprom, imu=AT_REST, free_run=True, sensors=channel)
+        harness = SimHarness(elf, eeprom=eeprom, imu=AT_REST, imu_swap_bytes=imu_swap_bytes, free_run=True,
+                             sensors=channel)
         link = SimLink(harness.start(), baud=1_000_000)
         thread = threading.Thread(target=serve.run, name="plant-on-grid", daemon=True)
         thread.start()

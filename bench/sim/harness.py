@@ -87,14 +87,16 @@ class SimHarness:
                  step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
                  imu: tuple[int, int, int, int, int, int] | None = None,
                  imu_reset_us: int | None = None, imu_reset_chip: str = "both",
-                 sensors: SensorChannel | None = None, extra_args: tuple[str, ...] = ()):
+                 imu_swap_bytes: bool = False, sensors: SensorChannel | None = None,
+                 extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
         imu: raw counts (ax, ay, az, gx, gy, gz) that an emulated ITG3200 + ADXL345 on the
         AVR's I2C bus read forever (--imu); None leaves the bus empty (the IMU is absent).
         imu_reset_us: at this AVR time the emulated chips ("both", "gyro" or "accel") lose
-        their configuration, as after a supply dip (--imu-reset; needs imu). sensors: a
+        their configuration, as after a supply dip (--imu-reset; needs imu). imu_swap_bytes: the
+        chips' data registers in the other byte order, a driver defect to catch (needs imu). sensors: a
         SensorChannel whose bench end then answers each data read of the emulated chips and
         hears every change of the motor outputs (--sensor-fd; needs imu)."""
         if imu_reset_chip not in ("both", "gyro", "accel"):
@@ -108,6 +110,7 @@ class SimHarness:
         self.imu = None if imu is None else tuple(int(v) for v in imu)
         self.imu_reset = None if imu_reset_us is None else (
             f"{int(imu_reset_us)}" + ("" if imu_reset_chip == "both" else f",{imu_reset_chip}"))
+        self.imu_swap_bytes = imu_swap_bytes
         self.sensors = sensors
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
@@ -140,6 +143,8 @@ class SimHarness:
             cmd += ["--imu", ",".join(str(v) for v in self.imu)]
         if self.imu_reset is not None:
             cmd += ["--imu-reset", self.imu_reset]
+        if self.imu_swap_bytes:
+            cmd.append("--imu-swap-bytes")
         if self.sensors is not None:
             cmd += ["--sensor-fd", str(self.sensors.harness_fd)]
         return cmd + list(self.extra_args)

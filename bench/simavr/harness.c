@@ -104,6 +104,7 @@ typedef struct options {
 	uint64_t imu_reset_us;    /* --imu-reset US[,CHIPS]: when its chips lose their setup */
 	int imu_reset_chips;      /* IMU_I2C_*; 0 when no reset is scheduled */
 	int sensor_fd;            /* --sensor-fd: the bench's side channel (sensorlink.h), -1 without */
+	int imu_swap_bytes;       /* --imu-swap-bytes: the chips' data registers in the other byte order */
 } options_t;
 
 typedef struct harness {
@@ -222,6 +223,8 @@ static const char usage_text[] =
 	"                     reading these raw counts (-32768..32767) forever\n"
 	"  --imu-reset US[,gyro|accel]  with --imu: at US us of AVR time the chips (both, or the\n"
 	"                     one named) go back to their power-on registers, as after a supply dip\n"
+	"  --imu-swap-bytes   with --imu: the chips' data registers in the other byte order (a driver\n"
+	"                     that reads the wrong order must be caught)\n"
 	"  --sensor-fd FD     with --imu: the inherited stream socket FD is the bench's side channel:\n"
 	"                     each data read of a chip waits for the bench's sample of that instant,\n"
 	"                     and every change of the motor outputs is reported with its cycle\n"
@@ -332,6 +335,8 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		opt->profile_file = value;
 	else if (!strcmp(name, "exact-stack"))
 		opt->exact_stack = 1;
+	else if (!strcmp(name, "imu-swap-bytes"))
+		opt->imu_swap_bytes = 1;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -362,23 +367,15 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{"firmware", required_argument, 0, 0},
-		{"mcu", required_argument, 0, 0},
-		{"freq", required_argument, 0, 0},
-		{"pty-file", required_argument, 0, 0},
-		{"stats", required_argument, 0, 0},
-		{"step-log", required_argument, 0, 0},
-		{"eeprom", required_argument, 0, 0},
-		{"free-run", no_argument, 0, 0},
-		{"max-cycles", required_argument, 0, 0},
-		{"profile", required_argument, 0, 0},
-		{"exact-stack", no_argument, 0, 0},
-		{"spin-us", required_argument, 0, 0},
-		{"imu", required_argument, 0, 0},
-		{"imu-reset", required_argument, 0, 0},
-		{"sensor-fd", required_argument, 0, 0},
-		{"help", no_argument, 0, 'h'},
-		{0, 0, 0, 0},
+		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
+		{"sensor-fd", required_argument, 0, 0},  {"imu-swap-bytes", no_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
 	};
 	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000, .sensor_fd = -1};
 	int c, index;
@@ -1041,6 +1038,14 @@ static int setup(harness_t *h)
 	if (h->opt.imu && imu_i2c_attach(&h->imu, h->avr, &h->opt.imu_sample) < 0) {
 		report("the %s core has no TWI for --imu", h->opt.mcu);
 		return EXIT_USAGE;
+	}
+	if (h->opt.imu_swap_bytes && !h->opt.imu) {
+		report("--imu-swap-bytes needs --imu: there are no chips on the bus to swap");
+		return EXIT_USAGE;
+	}
+	if (h->opt.imu_swap_bytes) {
+		h->imu.swap_bytes = 1;
+		imu_i2c_set_sample(&h->imu, &h->opt.imu_sample);
 	}
 	if (h->opt.sensor_fd >= 0 && connect_sensors(h) < 0) return EXIT_USAGE;
 	if (h->opt.imu_reset_chips)

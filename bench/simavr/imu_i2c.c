@@ -74,14 +74,18 @@ static void put_little_endian(uint8_t *at, int16_t value)
 void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample)
 {
 	imu->sample = *sample;
+	/* each chip's own byte order (ITG3200 big endian, ADXL345 little endian), or, for a test
+	 * that a driver reading the wrong order is caught, the other one */
+	void (*gyro_order)(uint8_t *, int16_t) = imu->swap_bytes ? put_little_endian : put_big_endian;
+	void (*accel_order)(uint8_t *, int16_t) = imu->swap_bytes ? put_big_endian : put_little_endian;
 	uint8_t *g = &imu->gyro.regs[ITG_GYRO_XOUT_H];
-	put_big_endian(g, sample->gx);
-	put_big_endian(g + 2, sample->gy);
-	put_big_endian(g + 4, sample->gz);
+	gyro_order(g, sample->gx);
+	gyro_order(g + 2, sample->gy);
+	gyro_order(g + 4, sample->gz);
 	uint8_t *a = &imu->accel.regs[ADXL_DATAX0];
-	put_little_endian(a, sample->ax);
-	put_little_endian(a + 2, sample->ay);
-	put_little_endian(a + 4, sample->az);
+	accel_order(a, sample->ax);
+	accel_order(a + 2, sample->ay);
+	accel_order(a + 4, sample->az);
 }
 
 /* The chip at the 7-bit address, or NULL. */

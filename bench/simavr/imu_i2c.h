@@ -40,6 +40,7 @@ typedef struct imu_i2c {
 	imu_sample_t sample;  /* what the chips measure once configured */
 	avr_t *avr;
 	int reset_chips; /* --imu-reset: IMU_I2C_* hit by the scheduled reset */
+	int swap_bytes;  /* --imu-swap-bytes: the data registers in the other byte order */
 	/* Called when a read of a chip's data registers begins (its SLA+R with the register
 	 * pointer on them), before the first byte: a hook may put that instant's sample in. */
 	void (*on_data_read)(struct imu_i2c *imu, int chip, void *param);

@@ -3,6 +3,7 @@ against the plant through the harness's sensor side channel (bench/hil/sensor_ri
 from __future__ import annotations
 
 import math
+import statistics
 
 import pytest
 
@@ -11,6 +12,7 @@ from bench.hil.sensor_ride import run_sensor_ride
 
 pytestmark = pytest.mark.sim
 
+ONE_G_COUNTS = 256        # ADXL345 full resolution: 256 counts/g
 HIL_AGREEMENT_DEG = 1.5   # largest pitch difference from the HIL ride (measured 0.81 deg, upright, seed 1)
 
 
@@ -50,3 +52,19 @@ def test_the_parameters_reach_the_firmware_through_its_own_eeprom_image(firmware
     states = _telemetry(ride, "BALANCE_STATE")
     assert len(states) >= 40, f"{len(states)} BALANCE_STATE in 1 s at TELEM_HZ 50"
     assert {s["filter"] for s in states} == {0}, f"the ride ran filters {sorted({s['filter'] for s in states})}"
+
+
+def _median_z_counts(ride) -> float:
+    return statistics.median(m.zacc for m in ride.telemetry if m.get_type() == "RAW_IMU")
+
+
+def test_a_driver_reading_the_wrong_byte_order_is_caught_at_sensor_level(firmware):
+    """The emulated chips with their data registers in the other byte order (as a driver bug
+    would read them): the firmware's RAW_IMU no longer shows the plant's 1 g on z. The HIL
+    level cannot see this: it hands the firmware whole counts, past the driver."""
+    spec = RideSpec(firmware=firmware, scenario="upright", duration_s=1.0, seed=1)
+    good = _median_z_counts(run_sensor_ride(spec))
+    swapped = _median_z_counts(run_sensor_ride(spec, imu_swap_bytes=True))
+    assert abs(good - ONE_G_COUNTS) < 20, f"the right byte order read {good} counts on z at rest"
+    assert abs(swapped - ONE_G_COUNTS) > 100, (
+        f"with the bytes swapped the firmware still read {swapped} counts on z: the defect went unseen")
