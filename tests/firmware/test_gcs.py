@@ -15,8 +15,9 @@ from pathlib import Path
 import pytest
 
 from bench.mavlink.mav import Mav
-from bench.sim import SimHarness, SimLink, build_firmware
+from bench.sim import SimLink, build_firmware
 from bench.testing.core_lib import PARAM_COUNT
+from bench.testing.sim import boot
 
 ROOT = Path(__file__).resolve().parents[2]
 DIALECT_HEADER = ROOT / "build" / "protocol" / "c" / "balancebot" / "balancebot.h"
@@ -87,9 +88,8 @@ def test_requests_it_cannot_answer_are_refused_at_once(mav: Mav, command, params
 
 
 def _boot_normal(baud: int) -> tuple[SimLink, Mav]:
-    link = SimLink(SimHarness(build_firmware(baud), imu=AT_REST, free_run=True).start(), baud=baud)
-    mav = Mav(link)
-    mav.wait_heartbeat()
+    """Normal mode with the emulated IMU at rest, free-running, after the first HEARTBEAT."""
+    link, mav, _ = boot(build_firmware(baud), baud=baud, imu=AT_REST, free_run=True)
     return link, mav
 
 

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from bench.mavlink.mav import Mav
-from bench.sim import SimHarness, SimLink
+from bench.testing.sim import boot
 
 G_COUNTS = 256            # ADXL345 full resolution: counts per g
 STEP_US = 10_000
@@ -17,15 +17,6 @@ MAX_FRAMES_PER_STEP = 200  # a step answers with a few frames; this many means a
 def accel_for_pitch(pitch_rad: float) -> tuple[int, int, int]:
     """ADXL345 counts of gravity alone with the chassis pitched forward by pitch_rad."""
     return (round(-G_COUNTS * math.sin(pitch_rad)), 0, round(G_COUNTS * math.cos(pitch_rad)))
-
-
-def boot(elf, **harness_options) -> tuple[SimLink, Mav, list]:
-    """Start a harness and wait for HEARTBEAT; returns the link, MAVLink and what came before it."""
-    link = SimLink(SimHarness(elf, **harness_options).start())
-    mav = Mav(link)
-    before: list = []
-    mav.wait_heartbeat(keep_others=before)
-    return link, mav, before
 
 
 def step(mav: Mav, time_us: int, accel=(0, 0, G_COUNTS), gyro=(0, 0, 0), others: list | None = None):

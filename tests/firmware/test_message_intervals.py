@@ -14,7 +14,8 @@ from contextlib import contextmanager
 import pytest
 
 from bench.mavlink.mav import Mav
-from bench.sim import SimHarness, SimLink, build_firmware
+from bench.sim import SimLink, build_firmware
+from bench.testing.sim import boot
 
 RAW_IMU, BALANCE_STATE, ATTITUDE, HEARTBEAT, ATTITUDE_QUATERNION = 27, 53102, 30, 0, 31
 STREAM_PARAMS = ("RAW_DIV", "TELEM_HZ", "ATT_HZ", "LOOP_MS")
@@ -160,13 +161,9 @@ def streams_bytes_per_s(params: dict[str, float]) -> int:
                + params["ATT_HZ"] * FRAME_BYTES["ATTITUDE"]) + FRAME_BYTES["HEARTBEAT"]
 
 
-def boot(baud: int, **harness_options) -> tuple[SimLink, Mav, list]:
+def boot_at(baud: int, **harness_options) -> tuple[SimLink, Mav, list]:
     """The firmware built for baud in simavr, after its first HEARTBEAT; also what came before it."""
-    link = SimLink(SimHarness(build_firmware(baud), **harness_options).start(), baud=baud)
-    mav = Mav(link)
-    before: list = []
-    mav.wait_heartbeat(keep_others=before)
-    return link, mav, before
+    return boot(build_firmware(baud), baud=baud, **harness_options)
 
 
 def test_a_rate_the_link_cannot_carry_is_refused_by_every_path(sim_firmware):
@@ -174,7 +171,7 @@ def test_a_rate_the_link_cannot_carry_is_refused_by_every_path(sim_firmware):
     step) is refused by SET_MESSAGE_INTERVAL, PARAM_SET and REQUEST_DATA_STREAM alike, each saying
     what the streams would need; the rate stays as it was. Lowering a rate is always taken."""
     budget = int(115200 // BITS_PER_BYTE * SHARE)
-    link, mav, _ = boot(115200)
+    link, mav, _ = boot_at(115200)
     with link:
         d = mav.dialect
         params = mav.read_params()
@@ -194,14 +191,14 @@ def test_a_rate_the_link_cannot_carry_is_refused_by_every_path(sim_firmware):
         after = mav.read_params()
         assert after["TELEM_HZ"] == params["TELEM_HZ"], f"a refused rate changed TELEM_HZ to {after['TELEM_HZ']}"
         assert mav.set_param("TELEM_HZ", 1) == 1, "lowering a rate was refused"
-    link, mav, _ = boot(1_000_000)
+    link, mav, _ = boot_at(1_000_000)
     with link:
         assert mav.set_param("TELEM_HZ", 100) == 100, "at 1,000,000 baud the link carries BALANCE_STATE at 100 Hz"
 
 
 def test_loop_ms_counts_in_the_budget_through_raw_imu(sim_firmware):
     """RAW_IMU goes every RAW_DIV-th step, so a shorter LOOP_MS is a faster stream."""
-    link, mav, _ = boot(115200)
+    link, mav, _ = boot_at(115200)
     with link:
         others: list = []
         assert mav.set_param("LOOP_MS", 2, keep_others=others) == 10, "LOOP_MS 2 (RAW_IMU at 500 Hz) taken"
@@ -242,7 +239,7 @@ def test_normal_mode_sends_each_stream_at_the_interval_set(sim_firmware):
     """Normal mode with the emulated IMU: RAW_IMU every 4th step, BALANCE_STATE every
     250 ms and ATTITUDE every 100 ms (each within one step: they go between steps), and a stream
     turned off sends nothing."""
-    link, mav, _ = boot(1_000_000, imu=AT_REST, free_run=True)
+    link, mav, _ = boot_at(1_000_000, imu=AT_REST, free_run=True)
     with link:
         d = mav.dialect
         for message_id, interval_us in ((RAW_IMU, 4 * STEP_US), (BALANCE_STATE, 250_000), (ATTITUDE, 100_000)):
@@ -273,7 +270,7 @@ def test_rates_from_an_image_saved_at_a_faster_baud_rate_are_kept_and_reported(s
 
     eeprom = tmp_path / "eeprom.bin"
     save_parameters(build_firmware(1_000_000), {"TELEM_HZ": 100}, eeprom)
-    link, mav, before = boot(115200, eeprom=eeprom)
+    link, mav, before = boot_at(115200, eeprom=eeprom)
     with link:
         said = texts(before + mav.listen(0.5))
         params = mav.read_params()

@@ -11,7 +11,8 @@ from collections import Counter
 import pytest
 
 from bench.mavlink.mav import Mav
-from bench.sim import SimHarness, SimLink
+from bench.sim import SimLink
+from bench.testing.sim import boot
 
 STEP_US = 10_000
 MESSAGES_PER_S_MAX = 2000               # normal mode sends RAW_IMU and BALANCE_STATE at TELEM_HZ, far below
@@ -22,11 +23,7 @@ SECONDS = 2.5                          # covers two HEARTBEATs with their stack 
 
 def boot_with_imu(elf, imu, **harness_options) -> tuple[SimLink, Mav, list]:
     """A free-running harness with the emulated IMU, after the firmware's first HEARTBEAT."""
-    link = SimLink(SimHarness(elf, imu=imu, free_run=True, step_log=True, **harness_options).start())
-    mav = Mav(link)
-    before: list = []
-    mav.wait_heartbeat(keep_others=before)
-    return link, mav, before
+    return boot(elf, imu=imu, free_run=True, step_log=True, **harness_options)
 
 
 def collect(mav: Mav, sim_seconds: float) -> list:
