@@ -1,1 +1,2 @@
-"""The pytest plugin and the helpers tests share: reference models, the host core's binding, a pty front, booting the firmware in simavr."""
+"""The pytest plugin and the helpers tests share: reference models, the host core's binding, a
+pty front, booting the firmware in simavr."""
