@@ -23,7 +23,6 @@
 
 #include <avr_eeprom.h>
 #include <avr_ioport.h>
-#include <avr_timer.h>
 #include <avr_uart.h>
 #include <sim_avr.h>
 #include <sim_elf.h>
@@ -873,7 +872,7 @@ static void motor_changing(harness_t *h)
 	avr_cycle_timer_register(h->avr, MOTOR_SETTLE_CYCLES, on_motor_settled, h);
 }
 
-/* A PWM compare value or a motor pin changed (timer and port IRQs). */
+/* A motor pin changed (port IRQs). */
 static void on_motor_irq(avr_irq_t *irq, uint32_t value, void *param)
 {
 	(void)irq;
@@ -1002,13 +1001,10 @@ static int connect_sensors(harness_t *h)
 	h->sensors.fd = h->opt.sensor_fd;
 	h->imu.on_data_read = on_imu_data_read;
 	h->imu.on_data_read_param = h;
-	/* IRQs where simavr raises them (it has only four shared write hooks), and write hooks on
-	 * the three registers whose writes raise none at the right time: TCCR1A's COM bits and the
-	 * low bytes of the compare registers (simavr raises the PWM IRQs on the high byte) */
-	avr_irq_register_notify(avr_io_getirq(h->avr, AVR_IOCTL_TIMER_GETIRQ('1'), TIMER_IRQ_OUT_PWM0), on_motor_irq,
-				h);
-	avr_irq_register_notify(avr_io_getirq(h->avr, AVR_IOCTL_TIMER_GETIRQ('1'), TIMER_IRQ_OUT_PWM1), on_motor_irq,
-				h);
+	/* the pins' port IRQs (simavr has only four shared write hooks), and write hooks on the
+	 * three registers that raise none at the right time: TCCR1A's COM bits and the low bytes
+	 * of the compare registers, which complete a 16-bit write (simavr raises its PWM IRQs on
+	 * the high byte, when the low one is still the old value) */
 	static const struct {
 		char port;
 		int pin;
