@@ -17,6 +17,8 @@ import signal
 import subprocess
 import tempfile
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from bench.errors import FirmwareBuildError, HarnessError
@@ -31,6 +33,39 @@ START_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 2.0
 EXIT_WAIT_S = 1.0        # after its output closed: the harness exiting, for its stderr
 SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")   # from libsimavr-dev: the harness builds against it
+I2C_FAULT_KINDS = ("stuck", "nack", "bus_low", "dip")
+I2C_FAULT_CHIPS = ("gyro", "accel", "both")
+
+
+@dataclass(frozen=True)
+class I2CFault:
+    """A fault of the emulated IMU chips from start_us of AVR time for duration_us (the
+    harness's --i2c-fault): "stuck" (data registers frozen), "nack" (address not acknowledged),
+    "bus_low" (SDA held low, the whole bus: the firmware's I2C driver times out) or "dip" (a
+    supply dip at start_us, like imu_reset_us; duration_us 0). chip: "gyro", "accel" or "both"."""
+
+    kind: str
+    chip: str
+    start_us: int
+    duration_us: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in I2C_FAULT_KINDS:
+            raise ValueError(f"I2CFault kind must be one of {', '.join(I2C_FAULT_KINDS)}, not {self.kind!r}")
+        if self.chip not in I2C_FAULT_CHIPS:
+            raise ValueError(f"I2CFault chip must be one of {', '.join(I2C_FAULT_CHIPS)}, not {self.chip!r}")
+        for name in ("start_us", "duration_us"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
+                raise ValueError(f"I2CFault {name} must be a whole number of microseconds >= 0, not {value!r}")
+        if self.kind == "dip" and self.duration_us != 0:
+            raise ValueError(f"I2CFault dip happens at start_us: duration_us must be 0, not {self.duration_us}")
+        if self.kind != "dip" and self.duration_us == 0:
+            raise ValueError(f"I2CFault {self.kind} needs a window: duration_us must be above 0")
+
+    def option(self) -> str:
+        """The value of the harness's --i2c-fault for this fault."""
+        return f"{self.kind},{self.chip},{self.start_us},{self.duration_us}"
 
 
 @contextlib.contextmanager
@@ -88,7 +123,7 @@ class SimHarness:
                  imu: tuple[int, int, int, int, int, int] | None = None,
                  imu_reset_us: int | None = None, imu_reset_chip: str = "both",
                  imu_swap_bytes: bool = False, sensors: SensorChannel | None = None,
-                 extra_args: tuple[str, ...] = ()):
+                 i2c_faults: Sequence[I2CFault] = (), extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
@@ -98,9 +133,14 @@ class SimHarness:
         their configuration, as after a supply dip (--imu-reset; needs imu). imu_swap_bytes: the
         chips' data registers in the other byte order, a driver defect to catch (needs imu). sensors: a
         SensorChannel whose bench end then answers each data read of the emulated chips and
-        hears every change of the motor outputs (--sensor-fd; needs imu)."""
+        hears every change of the motor outputs (--sensor-fd; needs imu). i2c_faults: I2CFaults
+        of the emulated chips, each an --i2c-fault (at most 8 with imu_reset_us; needs imu)."""
         if imu_reset_chip not in ("both", "gyro", "accel"):
             raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
+        if not all(isinstance(fault, I2CFault) for fault in i2c_faults):
+            raise ValueError(f"i2c_faults must be I2CFault values, not {list(i2c_faults)!r}")
+        if i2c_faults and imu is None:
+            raise ValueError("i2c_faults needs imu: there are no emulated chips on the bus to fault")
         self.elf = Path(elf)
         self.exact_stack = exact_stack
         self.spin_s = spin_s
@@ -111,6 +151,7 @@ class SimHarness:
         self.imu_reset = None if imu_reset_us is None else (
             f"{int(imu_reset_us)}" + ("" if imu_reset_chip == "both" else f",{imu_reset_chip}"))
         self.imu_swap_bytes = imu_swap_bytes
+        self.i2c_faults = tuple(i2c_faults)
         self.sensors = sensors
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
@@ -145,6 +186,8 @@ class SimHarness:
             cmd += ["--imu-reset", self.imu_reset]
         if self.imu_swap_bytes:
             cmd.append("--imu-swap-bytes")
+        for fault in self.i2c_faults:
+            cmd += ["--i2c-fault", fault.option()]
         if self.sensors is not None:
             cmd += ["--sensor-fd", str(self.sensors.harness_fd)]
         return cmd + list(self.extra_args)
@@ -156,8 +199,11 @@ class SimHarness:
         build_harness()
         self._workdir = tempfile.TemporaryDirectory(prefix="balancebot-sim-")
         inherited = () if self.sensors is None else (self.sensors.harness_fd,)
-        self.proc = subprocess.Popen(self._command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                                     stderr=subprocess.PIPE, preexec_fn=_die_with_parent, pass_fds=inherited)
+        # stderr into a file, not a pipe: a pipe nobody reads during the run would fill up with
+        # simavr's warnings and stop the harness in the middle of a write
+        with open(self.stderr_path, "wb") as stderr:
+            self.proc = subprocess.Popen(self._command(), stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                         stderr=stderr, preexec_fn=_die_with_parent, pass_fds=inherited)
         if self.sensors is not None:
             self.sensors.handed_over()
         try:
@@ -197,7 +243,19 @@ class SimHarness:
             self.proc.wait(EXIT_WAIT_S)
         except subprocess.TimeoutExpired:
             return ""
-        return " | ".join(self.proc.stderr.read().decode(errors="replace").strip().splitlines()[-3:])
+        return " | ".join(self.stderr_text().strip().splitlines()[-3:])
+
+    @property
+    def stderr_path(self) -> Path:
+        """Where the harness's stderr goes (in its temporary folder: read it before stop())."""
+        return Path(self._workdir.name) / "stderr.log"
+
+    def stderr_text(self) -> str:
+        """What the harness has written to its stderr so far."""
+        try:
+            return self.stderr_path.read_bytes().decode(errors="replace")
+        except (OSError, AttributeError):
+            return ""
 
     def running(self) -> bool:
         """True while the harness process is alive."""
@@ -250,7 +308,6 @@ class SimHarness:
                     self.proc.kill()
                     self.proc.wait()
             self.proc.stdout.close()
-            self.proc.stderr.close()
             self.final_stats = self._read_stats() if self._workdir else {}
             self.proc = None
         if self._workdir is not None:

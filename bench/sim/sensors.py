@@ -2,9 +2,10 @@
 
 A stream socket pair: the harness holds one end, the bench the other. The harness asks for a
 sample each time the firmware starts reading a chip's data registers, with the AVR cycle of
-that instant, and waits (emulated time stands still) until the bench answers with the raw
-counts; it reports every change of the motor outputs (each side's PWM duty 0..255 and
-direction pin) with its cycle. Records are little endian and fixed in size.
+that instant and the number of bytes the firmware has written to its UART by then, and waits
+(emulated time stands still) until the bench answers with the raw counts; it reports every
+change of the motor outputs (each side's PWM duty 0..255 and direction pin) with its cycle.
+Records are little endian and fixed in size.
 """
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from dataclasses import dataclass
 from bench.errors import HarnessError
 
 GYRO, ACCEL = 1, 2                  # imu_i2c.h: IMU_I2C_GYRO, IMU_I2C_ACCEL
-READ = struct.Struct("<cBQ")        # 'S', chip, cycle
+READ = struct.Struct("<cBQQ")       # 'S', chip, cycle, UART bytes written
 MOTOR_TAIL = struct.Struct("<BBBQ")  # after 'M': left duty, right duty, dirs, cycle
 SAMPLE = struct.Struct("<6h")       # ax, ay, az, gx, gy, gz
 
@@ -26,6 +27,7 @@ class SampleRequest:
 
     chip: int      # GYRO or ACCEL
     cycle: int
+    uart_bytes: int = 0   # bytes the firmware had written to its UART by `cycle`
 
 
 @dataclass(frozen=True)
@@ -73,8 +75,8 @@ class SensorChannel:
         """The harness's next record: a sample request (answer it) or a motor change."""
         kind = self._take(1)
         if kind == b"S":
-            _, chip, cycle = READ.unpack(kind + self._take(READ.size - 1))
-            return SampleRequest(chip, cycle)
+            _, chip, cycle, uart_bytes = READ.unpack(kind + self._take(READ.size - 1))
+            return SampleRequest(chip, cycle, uart_bytes)
         if kind == b"M":
             left, right, dirs, cycle = MOTOR_TAIL.unpack(self._take(MOTOR_TAIL.size))
             return MotorChange(cycle, left, right, bool(dirs & 1), bool(dirs & 2))

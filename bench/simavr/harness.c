@@ -85,6 +85,14 @@ enum exit_code {
 /* Cycles after a motor register write at which the outputs are read (see motor_changing). */
 #define MOTOR_SETTLE_CYCLES 4
 
+/* One --i2c-fault (or --imu-reset, a dip) as given, in AVR microseconds. */
+typedef struct i2c_fault_option {
+	imu_i2c_fault_kind_t kind;
+	int chips;            /* IMU_I2C_* */
+	uint64_t start_us;    /* from the start of the run */
+	uint64_t duration_us; /* 0 for a dip */
+} i2c_fault_option_t;
+
 typedef struct options {
 	const char *firmware;     /* --firmware ELF */
 	const char *mcu;          /* --mcu, default atmega328p */
@@ -100,8 +108,9 @@ typedef struct options {
 	uint64_t spin_ns;         /* --spin-us: lockstep, poll this long for input before blocking */
 	int imu;                  /* --imu given: the combo IMU answers on the TWI bus */
 	imu_sample_t imu_sample;  /* --imu AX,AY,AZ,GX,GY,GZ: its constant reading */
-	uint64_t imu_reset_us;    /* --imu-reset US[,CHIPS]: when its chips lose their setup */
-	int imu_reset_chips;      /* IMU_I2C_*; 0 when no reset is scheduled */
+	i2c_fault_option_t i2c_faults[IMU_I2C_MAX_FAULTS]; /* --i2c-fault and --imu-reset, in order */
+	unsigned i2c_fault_count;
+	const char *fault_option; /* the option of the first of them, for "needs --imu" */
 	int sensor_fd;            /* --sensor-fd: the bench's side channel (sensorlink.h), -1 without */
 	int imu_swap_bytes;       /* --imu-swap-bytes: the chips' data registers in the other byte order */
 } options_t;
@@ -114,8 +123,9 @@ typedef struct harness {
 	int uart_accepting;    /* between XON and XOFF: input may be raised */
 	ptylink_t link;
 	avrstats_t stats;
-	imu_i2c_t imu;        /* --imu: ITG3200 + ADXL345 on TWI 0 */
-	sensorlink_t sensors; /* --sensor-fd: the plant's samples in, the motor outputs out */
+	imu_i2c_t imu;           /* --imu: ITG3200 + ADXL345 on TWI 0 */
+	sensorlink_t sensors;    /* --sensor-fd: the plant's samples in, the motor outputs out */
+	uint64_t uart_bytes_out; /* bytes the firmware has written to UDR0 since the start */
 	int signal_fd;
 	int exit_signal;     /* SIGTERM/SIGINT/SIGHUP received */
 	int dump_requested;  /* SIGUSR1 received */
@@ -190,14 +200,25 @@ static void strip_colours(const char *text, char *out, size_t size)
 	out[n] = 0;
 }
 
-/* simavr's log lines go to stderr (stdout carries only the "pty" line); debug chatter is dropped. */
+/* simavr's log lines go to stderr (stdout carries only the "pty" line); debug chatter is
+ * dropped, and a line repeated at once is counted, not written again (simavr 1.6 warns
+ * "avr_timer_write_ocr-1 mode 0 UNSUPPORTED" at every OCR1x write: twice a normal-mode step). */
 static void log_to_stderr(avr_t *avr, const int level, const char *format, va_list ap)
 {
 	(void)avr;
+	static char last[1024];
+	static unsigned long repeats;
 	if (level > LOG_WARNING) return;
 	char text[1024], clean[1024];
 	vsnprintf(text, sizeof(text), format, ap);
 	strip_colours(text, clean, sizeof(clean));
+	if (!strcmp(clean, last)) {
+		repeats++;
+		return;
+	}
+	if (repeats) fprintf(stderr, "simavr: (the line above %lu more times)\n", repeats);
+	repeats = 0;
+	snprintf(last, sizeof(last), "%s", clean);
 	fprintf(stderr, "simavr: %s", clean);
 }
 
@@ -222,6 +243,11 @@ static const char usage_text[] =
 	"                     reading these raw counts (-32768..32767) forever\n"
 	"  --imu-reset US[,gyro|accel]  with --imu: at US us of AVR time the chips (both, or the\n"
 	"                     one named) go back to their power-on registers, as after a supply dip\n"
+	"  --i2c-fault KIND,CHIP,START_US,DURATION_US  with --imu, repeatable (8 in all with\n"
+	"                     --imu-reset): from START_US of AVR time for DURATION_US, CHIP (gyro,\n"
+	"                     accel or both) is stuck (data frozen), nack (address not acknowledged)\n"
+	"                     or bus_low (SDA held low: no bus event completes); dip (DURATION_US 0)\n"
+	"                     is --imu-reset at START_US\n"
 	"  --imu-swap-bytes   with --imu: the chips' data registers in the other byte order (a driver\n"
 	"                     that reads the wrong order must be caught)\n"
 	"  --sensor-fd FD     with --imu: the inherited stream socket FD is the bench's side channel:\n"
@@ -292,24 +318,112 @@ static int parse_fd(const char *text, int *fd)
 	return 0;
 }
 
-/* Parses --imu-reset: microseconds, optionally ",gyro" or ",accel" (default both chips). */
-static int parse_imu_reset(const char *text, options_t *opt)
+/* Copies the next comma-separated field of *text into out (size bytes) and moves *text past
+ * it and its comma, or to NULL after the last field; returns 0, or -1 when there is no field
+ * left, or it is empty or too long. */
+static int next_field(const char **text, char *out, size_t size)
 {
-	char when[32];
-	const char *comma = strchr(text, ',');
-	size_t length = comma ? (size_t)(comma - text) : strlen(text);
-	if (length == 0 || length >= sizeof(when)) return -1;
-	memcpy(when, text, length);
-	when[length] = '\0';
-	if (parse_u64(when, &opt->imu_reset_us) < 0 || opt->imu_reset_us > UINT64_MAX / 4000u) return -1;
-	if (!comma)
-		opt->imu_reset_chips = IMU_I2C_BOTH;
-	else if (!strcmp(comma + 1, "gyro"))
-		opt->imu_reset_chips = IMU_I2C_GYRO;
-	else if (!strcmp(comma + 1, "accel"))
-		opt->imu_reset_chips = IMU_I2C_ACCEL;
-	else
+	if (!*text) return -1;
+	const char *comma = strchr(*text, ',');
+	size_t length = comma ? (size_t)(comma - *text) : strlen(*text);
+	if (length == 0 || length >= size) return -1;
+	memcpy(out, *text, length);
+	out[length] = '\0';
+	*text = comma ? comma + 1 : NULL;
+	return 0;
+}
+
+/* Parses AVR microseconds small enough to count in nanoseconds and cycles. */
+static int parse_avr_us(const char *text, uint64_t *us)
+{
+	return parse_u64(text, us) < 0 || *us > UINT64_MAX / 4000u ? -1 : 0;
+}
+
+/* Parses a chip name: "gyro", "accel" or "both", into IMU_I2C_*. */
+static int parse_chips(const char *name, int *chips)
+{
+	static const struct {
+		const char *name;
+		int chips;
+	} names[] = {{"gyro", IMU_I2C_GYRO}, {"accel", IMU_I2C_ACCEL}, {"both", IMU_I2C_BOTH}};
+	for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++) {
+		if (!strcmp(name, names[i].name)) {
+			*chips = names[i].chips;
+			return 0;
+		}
+	}
+	return -1;
+}
+
+/* Parses a fault kind: "stuck", "nack", "bus_low" or "dip". */
+static int parse_fault_kind(const char *name, imu_i2c_fault_kind_t *kind)
+{
+	static const struct {
+		const char *name;
+		imu_i2c_fault_kind_t kind;
+	} names[] = {
+		{"stuck", IMU_I2C_STUCK}, {"nack", IMU_I2C_NACK}, {"bus_low", IMU_I2C_BUS_LOW}, {"dip", IMU_I2C_DIP}};
+	for (size_t i = 0; i < sizeof(names) / sizeof(names[0]); i++) {
+		if (!strcmp(name, names[i].name)) {
+			*kind = names[i].kind;
+			return 0;
+		}
+	}
+	return -1;
+}
+
+/* Parses --imu-reset: microseconds, optionally ",gyro" or ",accel" (default both chips): a dip. */
+static int parse_imu_reset(const char *text, i2c_fault_option_t *fault)
+{
+	char when[32], chip[16];
+	*fault = (i2c_fault_option_t){.kind = IMU_I2C_DIP, .chips = IMU_I2C_BOTH};
+	if (next_field(&text, when, sizeof(when)) < 0 || parse_avr_us(when, &fault->start_us) < 0) return -1;
+	if (!text) return 0;
+	return next_field(&text, chip, sizeof(chip)) < 0 || text || parse_chips(chip, &fault->chips) < 0 ? -1 : 0;
+}
+
+/* Parses --i2c-fault KIND,CHIP,START_US,DURATION_US; returns NULL, or what is wrong with it. */
+static const char *parse_i2c_fault(const char *text, i2c_fault_option_t *fault)
+{
+	char kind[16], chip[16], start[32], duration[32];
+	if (next_field(&text, kind, sizeof(kind)) < 0 || next_field(&text, chip, sizeof(chip)) < 0 ||
+	    next_field(&text, start, sizeof(start)) < 0 || next_field(&text, duration, sizeof(duration)) < 0 || text)
+		return "four comma-separated fields";
+	if (parse_fault_kind(kind, &fault->kind) < 0) return "KIND stuck, nack, bus_low or dip";
+	if (parse_chips(chip, &fault->chips) < 0) return "CHIP gyro, accel or both";
+	if (parse_avr_us(start, &fault->start_us) < 0 || parse_avr_us(duration, &fault->duration_us) < 0)
+		return "START_US and DURATION_US in whole microseconds";
+	if (fault->kind == IMU_I2C_DIP && fault->duration_us != 0)
+		return "DURATION_US 0 for dip, which happens at START_US";
+	if (fault->kind != IMU_I2C_DIP && fault->duration_us == 0)
+		return "DURATION_US above 0 for stuck, nack and bus_low";
+	return NULL;
+}
+
+/* Adds one --i2c-fault or --imu-reset to opt; returns 0, or -1 after reporting a bad value. */
+static int add_i2c_fault_option(options_t *opt, const char *name, const char *value)
+{
+	int imu_reset = !strcmp(name, "imu-reset");
+	i2c_fault_option_t fault;
+	const char *wrong = imu_reset ? NULL : parse_i2c_fault(value, &fault);
+	if (imu_reset && parse_imu_reset(value, &fault) < 0) {
+		report("--imu-reset wants microseconds of AVR time, optionally ',gyro' or ',accel', "
+		       "such as 1500000 or 1500000,gyro, not '%s'",
+		       value);
 		return -1;
+	}
+	if (wrong) {
+		report("--i2c-fault wants KIND,CHIP,START_US,DURATION_US (%s), such as nack,gyro,500000,200000, "
+		       "not '%s'",
+		       wrong, value);
+		return -1;
+	}
+	if (opt->i2c_fault_count == IMU_I2C_MAX_FAULTS) {
+		report("--%s: at most %d --i2c-fault and --imu-reset in all", name, IMU_I2C_MAX_FAULTS);
+		return -1;
+	}
+	if (!opt->fault_option) opt->fault_option = imu_reset ? "--imu-reset" : "--i2c-fault";
+	opt->i2c_faults[opt->i2c_fault_count++] = fault;
 	return 0;
 }
 
@@ -353,10 +467,8 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 	} else if (!strcmp(name, "sensor-fd") && parse_fd(value, &opt->sensor_fd) < 0) {
 		report("--sensor-fd wants an open file descriptor number such as 3, not '%s'", value);
 		return -1;
-	} else if (!strcmp(name, "imu-reset") && parse_imu_reset(value, opt) < 0) {
-		report("--imu-reset wants microseconds of AVR time, optionally ',gyro' or ',accel', "
-		       "such as 1500000 or 1500000,gyro, not '%s'",
-		       value);
+	} else if ((!strcmp(name, "imu-reset") || !strcmp(name, "i2c-fault")) &&
+		   add_i2c_fault_option(opt, name, value) < 0) {
 		return -1;
 	}
 	return 0;
@@ -366,15 +478,25 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
-		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
-		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
-		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
-		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
-		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
-		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
-		{"sensor-fd", required_argument, 0, 0},  {"imu-swap-bytes", no_argument, 0, 0},
-		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
+		{"firmware", required_argument, 0, 0},
+		{"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},
+		{"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},
+		{"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},
+		{"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0},
+		{"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},
+		{"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},
+		{"imu-reset", required_argument, 0, 0},
+		{"sensor-fd", required_argument, 0, 0},
+		{"imu-swap-bytes", no_argument, 0, 0},
+		{"i2c-fault", required_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},
+		{0, 0, 0, 0},
 	};
 	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000, .sensor_fd = -1};
 	int c, index;
@@ -491,6 +613,7 @@ static void on_uart_output(avr_irq_t *irq, uint32_t value, void *param)
 	(void)irq;
 	harness_t *h = param;
 	uint8_t byte = (uint8_t)value;
+	h->uart_bytes_out++;
 	if (bq_push(&h->link.to_host, &byte, 1) < 0) h->out_of_memory = 1;
 	if (frame_ends(h, byte) && h->link.slave_open) ptylink_flush(&h->link);
 }
@@ -842,7 +965,8 @@ static void on_imu_data_read(imu_i2c_t *imu, int chip, void *param)
 {
 	harness_t *h = param;
 	imu_sample_t sample;
-	if (sensorlink_read(&h->sensors, chip, h->avr->cycle, &sample) == 0) imu_i2c_set_sample(imu, &sample);
+	if (sensorlink_read(&h->sensors, chip, h->avr->cycle, h->uart_bytes_out, &sample) == 0)
+		imu_i2c_set_sample(imu, &sample);
 }
 
 /* --sensor-fd: what the H-bridge sees, each side's duty (0..255) and direction pin, reported
@@ -990,6 +1114,22 @@ static int run_emulation(harness_t *h)
 
 /* ---- main ------------------------------------------------------------------------------- */
 
+/* AVR microseconds to cycles at the AVR's clock. */
+static uint64_t us_to_cycles(const avr_t *avr, uint64_t us)
+{
+	return ns_to_cycles(avr, (int64_t)(us * 1000u));
+}
+
+/* --i2c-fault and --imu-reset: their faults into the emulated chips (parsing bounded their count). */
+static void add_i2c_faults(harness_t *h)
+{
+	for (unsigned i = 0; i < h->opt.i2c_fault_count; i++) {
+		const i2c_fault_option_t *f = &h->opt.i2c_faults[i];
+		imu_i2c_add_fault(&h->imu, f->kind, f->chips, us_to_cycles(h->avr, f->start_us),
+				  us_to_cycles(h->avr, f->duration_us));
+	}
+}
+
 /* Builds the AVR, the pty and the stats; returns 0, or the exit code of the failure. */
 /* --sensor-fd: the IMU's data reads ask the bench, and the motor registers report to it. */
 static int connect_sensors(harness_t *h)
@@ -1027,8 +1167,8 @@ static int setup(harness_t *h)
 	h->avr = load_firmware(&h->opt);
 	if (!h->avr || connect_uart(h) < 0) return EXIT_USAGE;
 	if (h->opt.eeprom_file && eeprom_load(h) < 0) return EXIT_USAGE;
-	if (h->opt.imu_reset_chips && !h->opt.imu) {
-		report("--imu-reset needs --imu: there is no IMU on the bus to reset");
+	if (h->opt.i2c_fault_count && !h->opt.imu) {
+		report("%s needs --imu: there are no emulated chips on the bus", h->opt.fault_option);
 		return EXIT_USAGE;
 	}
 	if (h->opt.imu && imu_i2c_attach(&h->imu, h->avr, &h->opt.imu_sample) < 0) {
@@ -1044,9 +1184,7 @@ static int setup(harness_t *h)
 		imu_i2c_set_sample(&h->imu, &h->opt.imu_sample);
 	}
 	if (h->opt.sensor_fd >= 0 && connect_sensors(h) < 0) return EXIT_USAGE;
-	if (h->opt.imu_reset_chips)
-		imu_i2c_reset_at(&h->imu, ns_to_cycles(h->avr, (int64_t)(h->opt.imu_reset_us * 1000u)),
-				 h->opt.imu_reset_chips);
+	add_i2c_faults(h);
 	g_harness = h;
 	h->avr->sleep = on_avr_sleep;
 	h->awake_since_ns = now_ns();

@@ -10,6 +10,9 @@
  * Both chips keep a register pointer: the first byte of a write transaction sets it, and
  * every further byte written or read moves it on by one (multi-byte reads and writes). A
  * repeated START keeps it, so "write register, repeated START, read n" reads from there.
+ *
+ * Faults (imu_i2c_add_fault) are windows of AVR cycles, checked when the bus acts, so they
+ * need no timer of their own; only a dip, which happens at an instant, has one.
  */
 #include <string.h>
 
@@ -71,21 +74,44 @@ static void put_little_endian(uint8_t *at, int16_t value)
 	at[1] = (uint8_t)((uint16_t)value >> 8);
 }
 
+/* True while a fault of `kind` that hits `chip` (an IMU_I2C_* bit) is in its window. */
+static int fault_active(const imu_i2c_t *imu, imu_i2c_fault_kind_t kind, int chip)
+{
+	uint64_t now = imu->avr->cycle;
+	for (unsigned i = 0; i < imu->fault_count; i++) {
+		const imu_i2c_fault_t *f = &imu->faults[i];
+		if (f->kind == kind && (f->chips & chip) && now >= f->start_cycle && now < f->end_cycle) return 1;
+	}
+	return 0;
+}
+
+/* Writes the sample's half for `chip` (IMU_I2C_GYRO or IMU_I2C_ACCEL) into its data registers:
+ * in the chip's own byte order (ITG3200 big endian, ADXL345 little endian), or, for a test
+ * that a driver reading the wrong order is caught, the other one. */
+static void put_data(imu_i2c_t *imu, int chip)
+{
+	const imu_sample_t *s = &imu->sample;
+	int gyro = chip == IMU_I2C_GYRO;
+	int big_endian = gyro ? !imu->swap_bytes : imu->swap_bytes;
+	void (*put)(uint8_t *, int16_t) = big_endian ? put_big_endian : put_little_endian;
+	uint8_t *at = gyro ? &imu->gyro.regs[ITG_GYRO_XOUT_H] : &imu->accel.regs[ADXL_DATAX0];
+	int16_t x = gyro ? s->gx : s->ax, y = gyro ? s->gy : s->ay, z = gyro ? s->gz : s->az;
+	put(at, x);
+	put(at + 2, y);
+	put(at + 4, z);
+}
+
+/* The sample into one chip's data registers, unless they are stuck now (IMU_I2C_STUCK). */
+static void refresh_data(imu_i2c_t *imu, int chip)
+{
+	if (!fault_active(imu, IMU_I2C_STUCK, chip)) put_data(imu, chip);
+}
+
 void imu_i2c_set_sample(imu_i2c_t *imu, const imu_sample_t *sample)
 {
 	imu->sample = *sample;
-	/* each chip's own byte order (ITG3200 big endian, ADXL345 little endian), or, for a test
-	 * that a driver reading the wrong order is caught, the other one */
-	void (*gyro_order)(uint8_t *, int16_t) = imu->swap_bytes ? put_little_endian : put_big_endian;
-	void (*accel_order)(uint8_t *, int16_t) = imu->swap_bytes ? put_big_endian : put_little_endian;
-	uint8_t *g = &imu->gyro.regs[ITG_GYRO_XOUT_H];
-	gyro_order(g, sample->gx);
-	gyro_order(g + 2, sample->gy);
-	gyro_order(g + 4, sample->gz);
-	uint8_t *a = &imu->accel.regs[ADXL_DATAX0];
-	accel_order(a, sample->ax);
-	accel_order(a + 2, sample->ay);
-	accel_order(a + 4, sample->az);
+	refresh_data(imu, IMU_I2C_GYRO);
+	refresh_data(imu, IMU_I2C_ACCEL);
 }
 
 /* The chip at the 7-bit address, or NULL. */
@@ -101,6 +127,12 @@ static void answer(imu_i2c_t *imu, uint8_t msg, uint8_t addr, uint8_t data)
 	avr_raise_irq(imu->to_avr, avr_twi_irq_msg(msg, addr, data));
 }
 
+/* IMU_I2C_GYRO or IMU_I2C_ACCEL: which of the two the chip is. */
+static int chip_bit(const imu_i2c_t *imu, const imu_chip_t *chip)
+{
+	return chip == &imu->gyro ? IMU_I2C_GYRO : IMU_I2C_ACCEL;
+}
+
 /* The chip's register pointer is on its data registers. */
 static int on_data_registers(const imu_i2c_t *imu, const imu_chip_t *chip)
 {
@@ -108,16 +140,25 @@ static int on_data_registers(const imu_i2c_t *imu, const imu_chip_t *chip)
 	return chip->pointer >= ITG_GYRO_XOUT_H && chip->pointer <= ITG_GYRO_ZOUT_L;
 }
 
-/* A START with its address byte: select and ACK one of our chips, or stay silent (NACK). */
+/* A read of a chip's data registers begins: the hook may put this instant's sample in, and a
+ * chip whose data was stuck shows the sample again once the fault is over. */
+static void data_read_begins(imu_i2c_t *imu, int chip)
+{
+	if (imu->on_data_read) imu->on_data_read(imu, chip, imu->on_data_read_param);
+	refresh_data(imu, chip);
+}
+
+/* A START with its address byte: select and ACK one of our chips, or stay silent (NACK), as
+ * a chip under IMU_I2C_NACK does. */
 static void on_start(imu_i2c_t *imu, uint8_t address_byte)
 {
-	imu->selected = chip_at(imu, address_byte >> 1);
-	if (!imu->selected) return;
+	imu_chip_t *chip = chip_at(imu, address_byte >> 1);
+	imu->selected = NULL;
+	if (!chip || fault_active(imu, IMU_I2C_NACK, chip_bit(imu, chip))) return;
+	imu->selected = chip;
 	imu->reading = address_byte & 1;
 	imu->pointer_next = !imu->reading;
-	if (imu->reading && imu->on_data_read && on_data_registers(imu, imu->selected))
-		imu->on_data_read(imu, imu->selected == &imu->gyro ? IMU_I2C_GYRO : IMU_I2C_ACCEL,
-				  imu->on_data_read_param);
+	if (imu->reading && on_data_registers(imu, chip)) data_read_begins(imu, chip_bit(imu, chip));
 	answer(imu, TWI_COND_ACK, address_byte, 1);
 }
 
@@ -165,6 +206,7 @@ static void on_bus_event(avr_irq_t *irq, uint32_t value, void *param)
 	imu_i2c_t *imu = param;
 	avr_twi_msg_irq_t event = {.u.v = value};
 	uint8_t msg = event.u.twi.msg, addr = event.u.twi.addr;
+	if (fault_active(imu, IMU_I2C_BUS_LOW, IMU_I2C_BOTH)) return; /* SDA low: no chip hears a thing */
 	if (msg & TWI_COND_STOP) imu->selected = NULL;
 	if (msg & TWI_COND_START) on_start(imu, addr);
 	if (!imu->selected || (addr >> 1) != imu->selected->addr) return;
@@ -188,20 +230,98 @@ void imu_i2c_power_on_reset(imu_i2c_t *imu, int chips)
 	imu_i2c_set_sample(imu, &imu->sample);
 }
 
-static avr_cycle_count_t on_reset_due(avr_t *avr, avr_cycle_count_t when, void *param)
+/* The start cycle of the earliest dip still to come, or UINT64_MAX. */
+static uint64_t next_dip_cycle(const imu_i2c_t *imu)
 {
-	(void)avr;
-	(void)when;
-	imu_i2c_t *imu = param;
-	imu_i2c_power_on_reset(imu, imu->reset_chips);
-	return 0; /* one-shot */
+	uint64_t next = UINT64_MAX;
+	for (unsigned i = 0; i < imu->fault_count; i++) {
+		const imu_i2c_fault_t *f = &imu->faults[i];
+		if (f->kind == IMU_I2C_DIP && !f->dipped && f->start_cycle < next) next = f->start_cycle;
+	}
+	return next;
 }
 
-void imu_i2c_reset_at(imu_i2c_t *imu, uint64_t cycle, int chips)
+/* Cycle timer: every dip that is due, then again at the next one (an absolute cycle). */
+static avr_cycle_count_t on_dip_due(avr_t *avr, avr_cycle_count_t when, void *param)
 {
-	imu->reset_chips = chips;
-	uint64_t now = imu->avr->cycle;
-	avr_cycle_timer_register(imu->avr, cycle > now ? cycle - now : 1, on_reset_due, imu);
+	(void)when;
+	imu_i2c_t *imu = param;
+	for (unsigned i = 0; i < imu->fault_count; i++) {
+		imu_i2c_fault_t *f = &imu->faults[i];
+		if (f->kind != IMU_I2C_DIP || f->dipped || f->start_cycle > avr->cycle) continue;
+		f->dipped = 1;
+		imu_i2c_power_on_reset(imu, f->chips);
+	}
+	uint64_t next = next_dip_cycle(imu);
+	return next == UINT64_MAX ? 0 : next;
+}
+
+/* (Re)arms the dip timer for the earliest dip still to come. */
+static void schedule_dips(imu_i2c_t *imu)
+{
+	uint64_t next = next_dip_cycle(imu), now = imu->avr->cycle;
+	if (next != UINT64_MAX) avr_cycle_timer_register(imu->avr, next > now ? next - now : 1, on_dip_due, imu);
+}
+
+/* IMU_I2C_BUS_LOW. On the real bus a chip that holds SDA low while SCL is high makes a START
+ * that no STOP ever follows: the AVR's TWI sees the bus busy and waits for it to be free
+ * before it sends its own START, so TWINT never comes (the hang of a driver without a
+ * timeout). The firmware's driver gives up after 3 ms (I2C_ERR_TIMEOUT) and resets its TWI.
+ * The chips cannot do that through simavr 1.6's bus: it sends them no message for a START
+ * (it completes one on a cycle timer, 0 us later), and a byte that no slave acknowledges ends
+ * 9 us later as a NACK, which the driver would take for an absent chip. So the model holds
+ * off the master itself: after each write of TWCR, simavr's own handler having run first,
+ * it cancels the bus event the TWI has just scheduled (its status timer, the only cycle
+ * timer whose parameter is the TWI), and neither the status nor TWINT nor the interrupt
+ * follows. The driver's reset (TWEN cleared) leaves the TWI idle, so after the window the
+ * next START completes. A bus event under way when the window opens still completes. */
+static void hold_bus_event(imu_i2c_t *imu)
+{
+	for (avr_cycle_timer_slot_p t = imu->avr->cycle_timers.timer; t; t = t->next) {
+		if (t->param == imu->twi) {
+			avr_cycle_timer_cancel(imu->avr, t->timer, t->param);
+			return;
+		}
+	}
+}
+
+/* A write of TWCR, after the TWI's own handler: held while SDA is low (see hold_bus_event). */
+static void on_twcr_write(avr_t *avr, avr_io_addr_t addr, uint8_t value, void *param)
+{
+	(void)avr;
+	(void)addr;
+	(void)value;
+	imu_i2c_t *imu = param;
+	if (fault_active(imu, IMU_I2C_BUS_LOW, IMU_I2C_BOTH)) hold_bus_event(imu);
+}
+
+/* Installs on_twcr_write (one of simavr 1.6's four shared write hooks: the TWI has its own). */
+static void hook_twcr(imu_i2c_t *imu)
+{
+	avr_register_io_write(imu->avr, ((avr_twi_t *)imu->twi)->twen.reg, on_twcr_write, imu);
+	imu->twcr_hooked = 1;
+}
+
+int imu_i2c_add_fault(imu_i2c_t *imu, imu_i2c_fault_kind_t kind, int chips, uint64_t start_cycle,
+		      uint64_t duration_cycles)
+{
+	if (imu->fault_count >= IMU_I2C_MAX_FAULTS) return -1;
+	uint64_t end_cycle = start_cycle + duration_cycles;
+	if (kind == IMU_I2C_DIP) end_cycle = start_cycle;
+	if (end_cycle < start_cycle) end_cycle = UINT64_MAX; /* to the end of the run */
+	imu->faults[imu->fault_count++] = (imu_i2c_fault_t){kind, chips, start_cycle, end_cycle, 0};
+	if (kind == IMU_I2C_DIP) schedule_dips(imu);
+	if (kind == IMU_I2C_BUS_LOW && !imu->twcr_hooked) hook_twcr(imu);
+	return 0;
+}
+
+/* The TWI module (an avr_twi_t, whose first member is its avr_io_t) that raises `output`, or NULL. */
+static avr_twi_t *twi_of(avr_t *avr, const avr_irq_t *output)
+{
+	for (avr_io_t *io = avr->io_port; io; io = io->next)
+		if (io->kind && !strcmp(io->kind, "twi") && io->irq && io->irq + TWI_IRQ_OUTPUT == output)
+			return (avr_twi_t *)io;
+	return NULL;
 }
 
 int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample)
@@ -212,7 +332,8 @@ int imu_i2c_attach(imu_i2c_t *imu, avr_t *avr, const imu_sample_t *sample)
 	imu_i2c_power_on_reset(imu, IMU_I2C_BOTH);
 	avr_irq_t *from_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_OUTPUT);
 	imu->to_avr = avr_io_getirq(avr, AVR_IOCTL_TWI_GETIRQ(0), TWI_IRQ_INPUT);
-	if (!from_avr || !imu->to_avr) return -1;
+	imu->twi = twi_of(avr, from_avr);
+	if (!from_avr || !imu->to_avr || !imu->twi) return -1;
 	avr_irq_register_notify(from_avr, on_bus_event, imu);
 	return 0;
 }

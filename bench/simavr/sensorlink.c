@@ -32,11 +32,12 @@ static int transfer(sensorlink_t *sl, uint8_t *buf, size_t n, int writing)
 	return sl->failed ? -1 : 0;
 }
 
-int sensorlink_read(sensorlink_t *sl, int chip, uint64_t cycle, imu_sample_t *sample)
+int sensorlink_read(sensorlink_t *sl, int chip, uint64_t cycle, uint64_t uart_bytes, imu_sample_t *sample)
 {
 	uint8_t request[SENSORLINK_READ_BYTES] = {'S', (uint8_t)chip};
 	uint8_t reply[SENSORLINK_SAMPLE_BYTES];
 	put_u64(request + 2, cycle);
+	put_u64(request + 10, uart_bytes);
 	if (transfer(sl, request, sizeof(request), 1) < 0 || transfer(sl, reply, sizeof(reply), 0) < 0) return -1;
 	int16_t *fields[] = {&sample->ax, &sample->ay, &sample->az, &sample->gx, &sample->gy, &sample->gz};
 	for (int i = 0; i < 6; i++)

@@ -151,7 +151,7 @@ def test_a_bench_that_goes_away_stops_the_harness_with_the_reason(sim_firmware):
             while harness.running() and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert not harness.running(), "the harness ran on without its bench"
-            said = harness.proc.stderr.read().decode(errors="replace")
+            said = harness.stderr_text()
             assert "the sensor channel closed before a reply" in said, f"the harness said {said!r}"
     finally:
         harness.stop()
