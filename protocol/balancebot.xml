@@ -123,5 +123,22 @@
       <field type="float" name="current_left" units="A">Left motor current.</field>
       <field type="float" name="current_right" units="A">Right motor current.</field>
     </message>
+    <message id="53104" name="BENCH_SENSOR_READ">
+      <description>Bench only, written into sensor-level recordings: the raw counts the bench gave the emulated chips for one data read of the firmware (the chip read returns its half).</description>
+      <field type="uint64_t" name="time_usec" units="us">Emulated AVR time of the read.</field>
+      <field type="uint8_t" name="chip">1: the ITG3200 gyro, 2: the ADXL345 accelerometer.</field>
+      <field type="int16_t" name="xacc">ADXL345 x, full-resolution counts.</field>
+      <field type="int16_t" name="yacc">ADXL345 y, full-resolution counts.</field>
+      <field type="int16_t" name="zacc">ADXL345 z, full-resolution counts.</field>
+      <field type="int16_t" name="xgyro">ITG3200 x, counts.</field>
+      <field type="int16_t" name="ygyro">ITG3200 y, counts.</field>
+      <field type="int16_t" name="zgyro">ITG3200 z, counts.</field>
+    </message>
+    <message id="53105" name="BENCH_MOTOR_OUTPUT">
+      <description>Bench only, written into sensor-level recordings: what the H-bridge sees from this instant on, from the firmware's timer compare registers and direction pins.</description>
+      <field type="uint64_t" name="time_usec" units="us">Emulated AVR time of the change.</field>
+      <field type="int16_t" name="pwm_left">Left duty with the direction pin's sign, -255..255 (positive drives forward).</field>
+      <field type="int16_t" name="pwm_right">Right duty with the direction pin's sign, -255..255 (positive drives forward).</field>
+    </message>
   </messages>
 </mavlink>

@@ -31,6 +31,13 @@ def print_report(out: dict) -> None:
     util, per = loop["link_utilisation"], loop["bytes_per_step"]
     print(f"  link: {per['to_host']:.1f} bytes/step to the bench ({100 * util['to_host']:.1f} % of {util['baud']} baud "
           f"at {util['bits_per_byte']} bits/byte), {per['to_avr']:.1f} to the firmware ({100 * util['to_avr']:.1f} %)")
+    if "sensor_level" in out:
+        sensors = out["sensor_level"]
+        split = sensors["split_us"]
+        print(f"  sensor level: {sensors['steps']} steps, {sensors['realtime_factor']:.2f}x "
+              f"real time, {sensors['of_hil_level']:.2f} of the HIL level's; per step: plant {split['plant']:.0f} us "
+              f"({sensors['plant_calls_per_step']:.1f} plant steps), bench {split['bench']:.0f} "
+              f"us, emulation CPU {split['emulation_cpu']:.0f} us")
     for name, c in out.get("cycles", {}).items():
         print(f"  cycles {name:<12} median {c['median_cycles']:6d}  worst {c['worst_cycles']:6d} "
               f"({100 * c['worst_cycles'] / (CPU_HZ // 100):4.1f} % of 10 ms)  stack free {c['stack_free_bytes']} B")
@@ -61,6 +68,7 @@ def add_parser(sub) -> None:
     perf.add_argument("--suite", action="store_true", help="also time tests/closed_loop with 1 and 2 xdist workers")
     perf.add_argument("--skip-firmware", action="store_true", help="no cycle or size tables")
     perf.add_argument("--skip-replay", action="store_true", help="no replay figures")
+    perf.add_argument("--skip-sensors", action="store_true", help="no sensor-level ride")
     perf.add_argument("--json", action="store_true", help="print one JSON object")
     perf.set_defaults(func=cmd_perf)
 

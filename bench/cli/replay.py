@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 from bench.cli.common import OptionError, add_viewer_options, check_outputs, output_from_args, parse_set, wants_viewer
 from bench.cli.options import baud as _baud, number as _number
 from bench.hil.replay import ReplayError, ReplayReport, replay_into
+from bench.hil.sensor_replay import is_sensor_recording, replay_sensors_into_sim
+from bench.hil.sensor_ride import SENSOR_BAUD
 from bench.link import DEFAULT_BAUD
 from bench.mavlink.tlog import TlogReader
 
@@ -34,7 +36,7 @@ def _speed(text: str) -> float:
 
 
 _INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"),
-              ("--baud", "baud"))
+              ("--baud", "baud"), ("--inject", "inject"))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -84,9 +86,12 @@ def cmd_replay_into(args) -> int:
     tolerance = args.tolerance if args.tolerance is not None else 0.0
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise ReplayError(f"--tolerance {tolerance}: give a non-negative number")
-    report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD,
-                         firmware=Path(args.firmware) if args.firmware else None,
-                         overrides=overrides, tolerance=tolerance)
+    firmware = Path(args.firmware) if args.firmware else None
+    if _replay_level(args, path) == "sensors":
+        report = replay_sensors_into_sim(path, firmware=firmware, overrides=overrides, tolerance=tolerance)
+    else:
+        report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD, firmware=firmware,
+                             overrides=overrides, tolerance=tolerance)
     if report.damage:
         print(f"bench: {path}: replayed up to the {report.damage}", file=sys.stderr)
     if args.json:
@@ -94,6 +99,17 @@ def cmd_replay_into(args) -> int:
     else:
         _print_report(report)
     return 0 if report.passed else EXIT_DIVERGED
+
+
+def _replay_level(args, path: Path) -> str:
+    """--inject, or by default sensors for a sensor-level recording into sim, else hil."""
+    level = args.inject or ("sensors" if args.into == "sim" and is_sensor_recording(path) else "hil")
+    if level == "sensors" and args.into != "sim":
+        raise OptionError(f"bench replay --inject sensors needs --into sim: {args.into} has its own IMU; "
+                          f"--inject hil replays the recording's RAW_IMU samples into it")
+    if level == "sensors" and args.baud not in (None, SENSOR_BAUD):
+        raise OptionError(f"bench replay --inject sensors runs the firmware at {SENSOR_BAUD} baud: drop --baud")
+    return level
 
 
 def _byte_progress(size_bytes: int) -> Callable[[int], None] | None:
@@ -157,6 +173,10 @@ def add_parser(sub) -> None:
     replay.add_argument("--into", metavar="sim|DEVICE", help="replay the sensor samples into this firmware target")
     replay.add_argument("--firmware", help="AVR ELF to run with --into sim (default: build the checkout's firmware)")
     replay.add_argument("--baud", type=_baud, help=f"with --into: UART baud rate (default: {DEFAULT_BAUD})")
+    replay.add_argument("--inject", choices=("hil", "sensors"),
+                        help="with --into: replay the samples over the link in HIL mode (hil), or into the "
+                             "emulated I2C chips of the firmware in normal mode (sensors, --into sim only; the "
+                             "default for a recording of bench ride --inject sensors)")
     replay.add_argument("--json", action="store_true", help="with --into: print exactly one JSON object")
     replay.add_argument("--tolerance", type=float, help="with --into: largest difference that still passes")
     replay.add_argument("--set", action="append", type=parse_set, metavar="NAME=VALUE",

@@ -17,7 +17,7 @@ from bench.cli.common import (
     wants_viewer,
 )
 from bench.cli.options import duration as _duration, seed as _seed, spin_us as _spin_us
-from bench.hil.ride import RideSpec, run_ride
+from bench.hil.ride import INJECTION_POINTS, RideSpec, run_ride
 from bench.hil.runner import WARMUP_S
 from bench.hil.scenario import load_scenario
 from bench.link.faults import LinkFaults
@@ -41,7 +41,8 @@ def _link_faults(args: argparse.Namespace):
 
 
 def _default_record(args: argparse.Namespace) -> Path:
-    stem = f"{Path(args.scenario).stem}-{Path(args.robot).stem}-seed{args.seed}"
+    level = "-sensors" if args.inject == "sensors" else ""
+    stem = f"{Path(args.scenario).stem}-{Path(args.robot).stem}-seed{args.seed}{level}"
     return Path("rides") / f"{stem}.tlog"
 
 
@@ -64,7 +65,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
     spec = RideSpec(target=args.target, baud=args.baud, firmware=Path(args.firmware) if args.firmware else None,
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
                     overrides=dict(args.set or []), paper=args.paper, seed=args.seed, record=record,
-                    link_faults=_link_faults(args), spin_s=args.spin_us * 1e-6,
+                    link_faults=_link_faults(args), spin_s=args.spin_us * 1e-6, inject=args.inject,
                     taps=(view.tap,) if view is not None else ())
     progress = _progress_bar if sys.stderr.isatty() and not args.json else None
     with view or contextlib.nullcontext():
@@ -100,7 +101,8 @@ def _cut(s) -> str:
 
 def _print_ride(s, args: argparse.Namespace) -> None:
     outcome = "balanced" if s.balanced else f"FELL at {s.fell_at_s:.2f} s"
-    print(f"{args.scenario} on {args.robot}, FILTER {s.filter}: {outcome} over {s.sim_time_s:.2f} s "
+    level = " at sensor level" if args.inject == "sensors" else ""
+    print(f"{args.scenario} on {args.robot}{level}, FILTER {s.filter}: {outcome} over {s.sim_time_s:.2f} s "
           f"({s.steps} steps, {s.realtime_factor:.1f}x real time)")
     print(f"  max |pitch| {_fmt(s.max_abs_pitch_deg, ' deg')}, settle {_fmt(s.settle_time_s, ' s')}, "
           f"drift {s.final_x_m:+.2f} m, max speed {s.max_abs_speed_m_s:.2f} m/s")
@@ -146,6 +148,10 @@ def add_parser(sub) -> None:
     ride.add_argument("--fault", action="append", type=_parse_fault, metavar="NAME=VALUE",
                       help="damage the link, e.g. --fault flipped=0.01 --fault seed=3 (repeatable; keys: lost, "
                            "flipped, doubled, delay_s, stall, stall_s, stall_at_write, direction, seed)")
+    ride.add_argument("--inject", choices=INJECTION_POINTS, default="hil",
+                      help="where the plant meets the firmware: hil (samples over the link in HIL mode, one step "
+                           "each; a real board too) or sensors (simavr only: normal mode, the emulated I2C chips "
+                           "answer with the plant's counts, the motor pins drive it; default: hil)")
     ride.add_argument("--record", help="tlog to write (default: rides/SCENARIO-ROBOT-seedN.tlog)")
     ride.add_argument("--spin-us", type=_spin_us, default=500.0,
                       help="poll the link this many microseconds before sleeping on it, and in simavr the harness "

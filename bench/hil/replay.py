@@ -96,6 +96,12 @@ def _sample_of(msg) -> tuple[int, tuple[int, int, int], tuple[int, int, int]]:
     return msg.time_usec, (msg.xacc, msg.yacc, msg.zacc), (msg.xgyro, msg.ygyro, msg.zgyro)
 
 
+def _stepped_on(raw_imu) -> bool:
+    """False for a RAW_IMU whose accelerometer read 0 on every axis: normal mode sends it for the
+    record but runs no control step on it (the ADXL345 in standby or still turning on)."""
+    return (raw_imu.xacc, raw_imu.yacc, raw_imu.zacc) != (0, 0, 0)
+
+
 def _enters_hil(msg) -> bool:
     """A bench's MAV_CMD_DO_SET_MODE with the HIL flag: a ride (re)starts after it."""
     d = protocol.dialect()
@@ -118,7 +124,7 @@ def read_recording(path: Path) -> Recording:
             hil = []
         elif kind == "BALANCE_HIL_IMU":
             hil.append(Sample(*_sample_of(msg)))
-        elif kind == "RAW_IMU" and msg.get_srcSystem() == FIRMWARE_SYSTEM_ID:
+        elif kind == "RAW_IMU" and msg.get_srcSystem() == FIRMWARE_SYSTEM_ID and _stepped_on(msg):
             raw.append(Sample(*_sample_of(msg)))
         elif kind == "BALANCE_STATE" and msg.get_srcSystem() == FIRMWARE_SYSTEM_ID:
             states.setdefault(msg.time_usec, msg)

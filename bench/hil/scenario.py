@@ -13,11 +13,17 @@ A scenario says how a ride starts and what happens during it:
     duration_s = 0.1             #   so one scenario pushes a heavy and a light robot alike)
     height_m = 0.5               # optional, above the axle (default: the chassis COM)
     [[sensor_fault]]             # any number: "accel"/"gyro", "stuck"/"offset"/"dropout"
-    sensor = "gyro"
+    sensor = "gyro"              #   in the plant's IMU samples (at both injection points)
     kind = "offset"
     t0_s = 2.0
     t1_s = 3.0
     offset_counts = [0, 200, 0]
+    [[i2c_fault]]                # any number: the emulated chips on the I2C bus, at sensor
+    chip = "gyro"                #   level only (bench ride --inject sensors): "gyro"/"accel"/
+    kind = "nack"                #   "both"; "stuck" (data registers frozen), "nack" (address
+    t0_s = 2.0                   #   not acknowledged), "bus_low" (SDA held low: the whole bus),
+    t1_s = 2.2                   #   "dip" (a supply dip at t0_s, no t1_s); times in the chips'
+                                 #   emulated time from power-on, some 5 ms ahead of the ride's
     [ground]
     slope_deg = 0.0
     contact = "rolling"          # or "penalty" (tyres can slip), "stand" (chassis held, wheels free)
@@ -47,8 +53,9 @@ from bench.link.faults import LinkFaultError, LinkFaults
 from plant.disturbance import FAULT_KINDS, SENSORS
 
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
-_TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "ground", "imu", "params",
-             "link_faults", "calibrate"}
+_TOP_KEYS = {"description", "duration_s", "initial", "push", "sensor_fault", "i2c_fault", "ground", "imu",
+             "params", "link_faults", "calibrate"}
+_I2C_FAULT_KEYS = {"chip", "kind", "t0_s", "t1_s"}
 _CALIBRATE_KEYS = {"stand_deg", "hold_s", "gyro", "level"}
 CALIBRATION_S = 1.0          # the firmware averages 100 samples at 100 Hz (firmware/core/calibration.h)
 _INITIAL_KEYS = {"pitch_rad", "pitch_deg", "pitch_rate_rad_s", "speed_m_s", "yaw_rad", "yaw_deg",
@@ -100,6 +107,25 @@ class SensorFault:
 
 
 @dataclass(frozen=True)
+class BusFault:
+    """A register-level fault of the emulated IMU chips (the harness's --i2c-fault) from t0_s to
+    t1_s, or at t0_s for a "dip"; seconds of the chips' emulated time from power-on."""
+
+    chip: str
+    kind: str
+    t0_s: float
+    t1_s: float | None = None
+
+    def harness_fault(self):
+        """The SimHarness I2CFault of this fault."""
+        from bench.sim.harness import I2CFault
+
+        start_us = round(self.t0_s * 1e6)
+        duration_us = 0 if self.t1_s is None else round(self.t1_s * 1e6) - start_us
+        return I2CFault(self.kind, self.chip, start_us, duration_us)
+
+
+@dataclass(frozen=True)
 class Calibrate:
     """The user's calibration before the ride: held on the stand at stand_deg for hold_s."""
 
@@ -119,6 +145,7 @@ class Scenario:
     initial: dict[str, float] = field(default_factory=dict)
     pushes: tuple[Push, ...] = ()
     faults: tuple[SensorFault, ...] = ()
+    bus_faults: tuple[BusFault, ...] = ()  # register-level: a sensor-level ride only
     slope_deg: float = 0.0
     contact: str = "rolling"
     noise_scale: float = 1.0
@@ -246,6 +273,27 @@ def _faults(where: str, tables: list) -> tuple[SensorFault, ...]:
     return tuple(faults)
 
 
+def _bus_faults(where: str, tables: list) -> tuple[BusFault, ...]:
+    from bench.sim.harness import I2C_FAULT_CHIPS, I2C_FAULT_KINDS
+
+    faults = []
+    for i, table in enumerate(tables):
+        here = f"{where} [[i2c_fault]] #{i + 1}"
+        _check_keys(here, table, _I2C_FAULT_KEYS, {"chip", "kind", "t0_s"})
+        kind = _choice(here, "kind", table["kind"], I2C_FAULT_KINDS)
+        if kind != "dip" and "t1_s" not in table:
+            raise ScenarioError(f"{here}: missing 't1_s' (a {kind} fault lasts from t0_s to t1_s)")
+        chip = _choice(here, "chip", table["chip"], I2C_FAULT_CHIPS)
+        t0_s = _number(here, "t0_s", table["t0_s"])
+        t1_s = _number(here, "t1_s", table["t1_s"]) if "t1_s" in table else None
+        if t0_s < 0 or (t1_s is not None and t1_s <= t0_s) or t0_s > MAX_DURATION_S:
+            raise ScenarioError(f"{here}: t0_s must be >= 0 and t1_s after it, got t0_s = {t0_s!r}, t1_s = {t1_s!r}")
+        if kind == "dip" and t1_s is not None:
+            raise ScenarioError(f"{here}: a dip happens at t0_s: leave out t1_s")
+        faults.append(BusFault(chip, kind, t0_s, t1_s))
+    return tuple(faults)
+
+
 def _read(path: Path) -> dict:
     try:
         return tomllib.loads(path.read_bytes().decode("utf-8"))
@@ -297,6 +345,7 @@ def load_scenario(name_or_path: str) -> Scenario:
         initial={k: _number(f"{where} [initial]", k, v) for k, v in initial.items()},
         pushes=_pushes(where, _tables(where, data, "push")),
         faults=_faults(where, _tables(where, data, "sensor_fault")),
+        bus_faults=_bus_faults(where, _tables(where, data, "i2c_fault")),
         slope_deg=_number(f"{where} [ground]", "slope_deg", ground.get("slope_deg", 0.0)),
         contact=contact,
         noise_scale=_noise_scale(f"{where} [imu]", imu.get("noise_scale", 1.0)),

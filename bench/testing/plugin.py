@@ -2,13 +2,15 @@
 
 Options (one group): --bench-target (sim, or a serial device / pyserial URL: the same
 suite then runs on a real Nano flashed with the same build), --bench-baud,
---bench-firmware. Fixtures, layered: `bench_target` -> `firmware` (the ELF, built once per
-test run) -> `link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
+--bench-firmware, --bench-inject (where the `hil` fixture's rides meet the firmware
+unless a test says: hil, or sensors for simavr's emulated I2C chips and motor pins).
+Fixtures, layered: `bench_target` -> `firmware` (the ELF, built once per test run) ->
+`link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
 `pymavlink_dialect` (the dialect installed for pymavlink's own tools); `plant_factory`
-(a Plant per robot name) and `hil` (runs a scenario in lockstep and
-returns the Ride: summary, per-step log, recording); `sim_firmware` (the ELF, and the
-test is skipped on a real board). A failed test keeps its recordings under
-build/hil-recordings/ and names them in its report; a passed test's are removed.
+(a Plant per robot name) and `hil` (runs a scenario and returns the Ride: summary,
+per-step log, recording; `inject="sensors"` rides it at sensor level); `sim_firmware`
+(the ELF, and the test is skipped on a real board). A failed test keeps its recordings
+under build/hil-recordings/ and names them in its report; a passed test's are removed.
 Markers: `hardware` (needs a real board, skipped on sim), `sim` (needs the simulated
 target: the harness's own options, emulated time, the plant's truth; skipped on a board).
 """
@@ -46,9 +48,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                     help="sim (firmware in simavr, default) or a serial device / pyserial URL of a real Nano")
     group.addoption("--bench-baud", type=int, default=DEFAULT_BAUD, help="UART baud rate of the firmware")
     group.addoption("--bench-firmware", default=None, help="AVR ELF for the sim target (default: build it)")
+    group.addoption("--bench-inject", choices=("hil", "sensors"), default="hil",
+                    help="where the hil fixture's rides meet the firmware unless a test says: hil (samples over "
+                         "the link, default) or sensors (simavr's emulated I2C chips and motor pins)")
 
 
 def pytest_configure(config: pytest.Config) -> None:
+    if config.getoption("--bench-inject") == "sensors" and config.getoption("--bench-target") != "sim":
+        raise pytest.UsageError("--bench-inject sensors needs --bench-target sim: a real board reads its own IMU")
     config.addinivalue_line("markers", "hardware: needs a real board on --bench-target; skipped on sim")
     config.addinivalue_line("markers", "sim: needs the simulated target (simavr); skipped on a real board")
 
@@ -149,7 +156,8 @@ def _recording_dir(nodeid: str) -> Path:
 @pytest.fixture
 def hil(request, bench_target: BenchTarget, firmware: Path | None):
     """Run rides: hil(scenario="default", robot="seed", duration_s=None, overrides=None, seed=1,
-    **more) -> Ride; `more` are other RideSpec fields (paper, link_faults, reply_timeout_s)."""
+    **more) -> Ride; `more` are other RideSpec fields (paper, link_faults, reply_timeout_s, inject:
+    "hil" or "sensors", by default --bench-inject's)."""
     from bench.hil.ride import RideSpec, run_ride
 
     folder = _recording_dir(request.node.nodeid)
@@ -162,6 +170,7 @@ def hil(request, bench_target: BenchTarget, firmware: Path | None):
         record = folder / f"{len(request.node.hil_recordings)}-{Path(scenario).stem}-{Path(robot).stem}.tlog"
         request.node.hil_recordings.append(record)
         more.setdefault("spin_s", _spin_s())
+        more.setdefault("inject", request.config.getoption("--bench-inject"))
         spec = RideSpec(target=bench_target.target, baud=bench_target.baud, firmware=firmware, robot=robot,
                         scenario=scenario, duration_s=duration_s, overrides=dict(overrides or {}), seed=seed,
                         record=record, **more)

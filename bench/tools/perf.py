@@ -8,8 +8,12 @@
 2. Exact simavr cycles per control step for each filter, and the link's bytes per step
    against the baud rate's capacity.
 3. Flash, static RAM and stack per build.
-4. (--suite) the HIL suite with 1 and 2 pytest-xdist workers.
-5. Replay: a 10-minute recording into an .rrd file, and a ride's recording into the firmware.
+4. The same ride at sensor level (the firmware's normal mode against the plant through the
+   emulated I2C chips and motor pins) beside the HIL level's closed loop: its real-time
+   factor as a ratio of the HIL level's, and where its time goes (the plant's steps,
+   the emulation).
+5. (--suite) the HIL suite with 1 and 2 pytest-xdist workers.
+6. Replay: a 10-minute recording into an .rrd file, and a ride's recording into the firmware.
 
 The machine's speed drifts, so only ratios within one run mean much; cycles are exact.
 """
@@ -17,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import random
 import statistics
 import subprocess
@@ -26,9 +31,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from bench.hil.ride import RideSpec, plant_for, ride_params
+from bench.hil.ride import RideSpec, plant_for, ride_params, sensor_ride_params
 from bench.hil.runner import LockstepRunner, Recorder, boot_hil, step_replies
 from bench.hil.scenario import load_scenario
+from bench.hil.sensor_ride import SENSOR_BAUD, ride_at_sensor_level
 from bench.link import DEFAULT_BAUD
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader, TlogWriter
@@ -147,6 +153,28 @@ def closed_loop(spec: RideSpec, duration_s: float) -> tuple[LoopFigures, TimedPl
         if recorder is not None:
             recorder.close()
     return figures, plant, params
+
+
+def sensor_level(spec: RideSpec, duration_s: float, hil: LoopFigures) -> dict:
+    """The same ride at sensor level: its real-time factor against the HIL level's (hil), and
+    per control step the plant's time (stepped from event to event), the bench's other work and
+    the harness's CPU (the emulation, the normal-mode loop's wait before each step included)."""
+    scenario = load_scenario(spec.scenario)
+    plant = TimedPlant(plant_for(spec, scenario))
+    elf = spec.firmware or build_firmware(SENSOR_BAUD)
+    cpu_s, children = time.process_time(), os.times()
+    ride = ride_at_sensor_level(elf, sensor_ride_params(spec, scenario), plant, duration_s)
+    bench_cpu_s, after = time.process_time() - cpu_s, os.times()
+    harness_cpu_s = (after.children_user + after.children_system) - (children.children_user + children.children_system)
+    steps = len(ride.steps)
+    sim_s = steps * ride.period_us / 1e6
+    per_step = 1e6 / steps
+    factor = sim_s / ride.wall_time_s
+    return {"steps": steps, "sim_s": sim_s, "wall_s": ride.wall_time_s,
+            "realtime_factor": factor, "of_hil_level": factor / hil.realtime_factor,
+            "plant_calls_per_step": len(plant.pwm) / steps,
+            "split_us": {"plant": plant.spent_s * per_step, "bench": (bench_cpu_s - plant.spent_s) * per_step,
+                         "emulation_cpu": harness_cpu_s * per_step}}
 
 
 def plant_alone(spec: RideSpec, trajectory: TimedPlant, dt_s: float) -> LoopFigures:
@@ -315,6 +343,8 @@ def run(args: argparse.Namespace) -> dict:
         alone_fw = firmware_alone(*canned)
         out["loop"] = _loop_report(loop, alone_plant, alone_fw, args.baud, period_us / 1e6)
         out["loop"]["firmware_one_instruction_per_call"] = _alone_report(firmware_alone(*canned, exact_stack=True))
+        if not args.skip_sensors:
+            out["sensor_level"] = sensor_level(RideSpec(robot=args.robot, scenario=args.scenario), args.duration, loop)
         if not args.skip_firmware:
             elf = build_firmware(args.baud)
             out["cycles"] = filter_cycles(elf)

@@ -50,6 +50,7 @@ SCALAR_FIELDS: dict[str, tuple[tuple[str, str, str | None], ...]] = {
                          ("firmware/actuator_flags", "flags", None)),
     "BALANCE_HIL_IMU": _IMU_FIELDS,
     "RAW_IMU": _IMU_FIELDS,
+    "BENCH_MOTOR_OUTPUT": (("pwm/left", "pwm_left", None), ("pwm/right", "pwm_right", None)),
 }
 
 

@@ -138,7 +138,8 @@ class RerunLogger:
         self.bad_frames = 0
         self._handlers: dict[str, Callable[[object, Instant, _Rows], None]] = {
             "PLANT_TRUTH": self._plant_truth, "BALANCE_STATE": self._balance_state,
-            "BALANCE_ACTUATOR": self._actuator, "BALANCE_HIL_IMU": self._raw_imu, "RAW_IMU": self._raw_imu,
+            "BALANCE_ACTUATOR": self._actuator, "BENCH_MOTOR_OUTPUT": self._actuator,
+            "BALANCE_HIL_IMU": self._raw_imu, "RAW_IMU": self._raw_imu,
             "ATTITUDE": self._attitude, "STATUSTEXT": self._statustext, "HEARTBEAT": self._heartbeat,
             "PARAM_VALUE": self._param_value,
         }
