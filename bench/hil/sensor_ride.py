@@ -44,6 +44,8 @@ READ_QUANTUM_S = 1e-3
 # The plant is never stepped by less than this: exudyn's generalized-alpha integration fails on
 # pieces of a few microseconds after an input jump, such as the 7 us between the left and right
 # PWM writes; a change closer than this to the last step point takes effect from that point.
+# On a 5 s upright ride (seed 1) 5 us fails to converge, and 50, 100, 200 and 500 us give the
+# same pitch, within 0.047 deg (0.0064 on average) of 25 us.
 MIN_PIECE_S = 100e-6
 MIN_PIECE_CYCLES = round(MIN_PIECE_S * CYCLES_PER_S)
 AT_REST = (0, 0, 256, 0, 0, 0)   # the emulated chips' reading until the plant's first answer
