@@ -16,6 +16,10 @@
         a recording into rerun (--speed 1 its own pace, 0 as fast as possible: --rrd's default).
     bench replay FILE.tlog --into sim|DEVICE [--firmware ELF] [--json] [--tolerance T] [--set NAME=VALUE]...
         the recording's sensor samples into the firmware, its outputs compared (bench.hil.replay).
+    bench tune [--what filter|control|all] [--params NAME,...] [--robot NAME|FILE]... [--scenarios A,B,...]
+               [--seeds 1,2,3] [--trials N] [--workers N] [--storage URL] [--study NAME] [--sampler tpe|cmaes|gp]
+               [--json] [--apply --target DEVICE]
+        an optuna study of the firmware's parameters, every trial rides in simavr (bench.tune); resumable.
     bench perf [--suite] [--json] ...
         the benchmarks (bench.tools.perf).
 
@@ -26,11 +30,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli import boot, calibrate, perf, replay, ride, view
+from bench.cli import boot, calibrate, perf, replay, ride, tune, view
 from bench.cli.common import EXIT_ERROR, BenchParser
 from bench.errors import BenchError
 
-SUBCOMMANDS = (ride, boot, calibrate, view, replay, perf)
+SUBCOMMANDS = (ride, boot, calibrate, view, replay, tune, perf)
 
 
 def build_parser() -> argparse.ArgumentParser:

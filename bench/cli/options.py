@@ -24,12 +24,15 @@ def baud(text: str) -> int:
     return rate
 
 
-def seed(text: str) -> int:
-    """--seed: a whole number >= 0."""
+def count(text: str) -> int:
+    """A whole number >= 0 (--seed, --trials)."""
     value = number(text, int)
     if value is None or value < 0:
         raise argparse.ArgumentTypeError(f"{text!r}: expected a whole number >= 0")
     return value
+
+
+seed = count    # --seed
 
 
 def duration(text: str) -> float:

@@ -51,6 +51,12 @@ def print_report(out: dict) -> None:
         )
         print(f"  replay into the firmware: {into['samples']} samples in {into['wall_s']:.1f} s: "
               f"{into['samples_per_s']:.0f}/s, {into['realtime_factor']:.1f}x real time")
+    if "tune" in out:
+        t = out["tune"]
+        one, two = t["workers_1"], t["workers_2"]
+        print(f"  bench tune, {t['trials']} trials ({t['setup']}): {one['per_minute']:.1f} trials/min with 1 worker, "
+              f"{two['per_minute']:.1f} with 2: {t['speedup']:.2f}x ({t['steady_speedup']:.2f}x without the "
+              f"workers' start-up)")
     if "suite" in out:
         s = out["suite"]
         print(f"  {s['paths']}: {s['one_worker_s']:.0f} s with 1 worker, {s['two_workers_s']:.0f} s with 2: "
@@ -66,6 +72,7 @@ def add_parser(sub) -> None:
     perf.add_argument("--baud", type=_baud, default=DEFAULT_BAUD)
     perf.add_argument("--replay-minutes", type=float, default=10.0, help="length of the .rrd replay (default 10)")
     perf.add_argument("--suite", action="store_true", help="also time tests/closed_loop with 1 and 2 xdist workers")
+    perf.add_argument("--tune", action="store_true", help="also bench tune's trials per minute with 1 and 2 workers")
     perf.add_argument("--skip-firmware", action="store_true", help="no cycle or size tables")
     perf.add_argument("--skip-replay", action="store_true", help="no replay figures")
     perf.add_argument("--skip-sensors", action="store_true", help="no sensor-level ride")

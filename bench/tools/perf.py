@@ -12,7 +12,8 @@
    emulated I2C chips and motor pins) beside the HIL level's closed loop: its real-time
    factor as a ratio of the HIL level's, and where its time goes (the plant's steps,
    the emulation).
-5. (--suite) the HIL suite with 1 and 2 pytest-xdist workers.
+5. (--suite) the HIL suite with 1 and 2 pytest-xdist workers; (--tune) `bench tune`'s trials per
+   minute with 1 and 2 worker processes on the same candidates.
 6. Replay: a 10-minute recording into an .rrd file, and a ride's recording into the firmware.
 
 The machine's speed drifts, so only ratios within one run mean much; cycles are exact.
@@ -330,6 +331,52 @@ def replay_into_firmware(tlog: Path, baud: int) -> tuple[int, float]:
 
 
 # -- the command -----------------------------------------------------------------------
+TUNE_TRIALS = 12            # bench tune's scaling: the same candidates with 1 and with 2 workers
+
+
+def tune_candidates(space, count: int, seed: int = 0) -> list[dict[str, float]]:
+    """count points of a search space drawn at random (uniform in log for log-scale parameters)."""
+    draw = random.Random(seed)
+    points = []
+    for _ in range(count):
+        point = {}
+        for dim in space:
+            if dim.log:
+                point[dim.name] = math.exp(draw.uniform(math.log(dim.low), math.log(dim.high)))
+            else:
+                point[dim.name] = draw.uniform(dim.low, dim.high)
+        points.append(point)
+    return points
+
+
+def tune_scaling(elf: Path, trials: int = TUNE_TRIALS) -> dict:
+    """bench tune's trials per minute with 1 and with 2 worker processes, riding the same candidates
+    (the filter's set-up, one seed): over the whole run, and between its first trial's start and its
+    last one's end (without the workers' start-up)."""
+    from bench.tune.evaluate import TuneSetup
+    from bench.tune.study import make_plan, open_study, run_study
+
+    setup = TuneSetup("filter", seeds=(1,), firmware=elf)
+    out: dict = {"trials": trials, "setup": "filter: seed robot, stand and default, seed 1, 10 s rides"}
+    with tempfile.TemporaryDirectory(prefix="bench-perf-tune-") as tmp:
+        for workers in (1, 2):
+            plan = make_plan(setup, trials=trials, workers=workers, storage=str(Path(tmp) / f"{workers}.sqlite3"),
+                             study=f"workers{workers}")
+            study = open_study(plan)        # its first trial is the paper's reference; then the same draws
+            for point in tune_candidates(plan.space, trials - 1):
+                study.enqueue_trial(point)
+            report = run_study(plan)
+            done = [t for t in open_study(plan).trials if t.datetime_complete is not None]
+            span_s = (max(t.datetime_complete for t in done) - min(t.datetime_start for t in done)).total_seconds()
+            out[f"workers_{workers}"] = {"complete": len(done), "wall_s": report.wall_s,
+                                         "per_minute": 60 * len(done) / report.wall_s,
+                                         "steady_per_minute": 60 * len(done) / span_s}
+    one, two = out["workers_1"], out["workers_2"]
+    out["speedup"] = two["per_minute"] / one["per_minute"]
+    out["steady_speedup"] = two["steady_per_minute"] / one["steady_per_minute"]
+    return out
+
+
 def run(args: argparse.Namespace) -> dict:
     """All the benchmarks the arguments ask for; one JSON-able dict of results."""
     out: dict = {}
@@ -353,6 +400,8 @@ def run(args: argparse.Namespace) -> dict:
             }
         if not args.skip_replay:
             out["replay"] = _replay_report(record, Path(tmp), args.replay_minutes, args.baud, loop.steps)
+    if args.tune:
+        out["tune"] = tune_scaling(build_firmware(DEFAULT_BAUD))
     if args.suite:
         one, two = suite_seconds(1), suite_seconds(2)
         out["suite"] = {"paths": "tests/closed_loop", "one_worker_s": one, "two_workers_s": two, "speedup": one / two}

@@ -1,0 +1,1 @@
+"""bench tune: find the filter's and the controller's parameters automatically (optuna)."""
