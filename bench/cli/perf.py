@@ -54,9 +54,10 @@ def print_report(out: dict) -> None:
     if "tune" in out:
         t = out["tune"]
         one, two = t["workers_1"], t["workers_2"]
-        print(f"  bench tune, {t['trials']} trials ({t['setup']}): {one['per_minute']:.1f} trials/min with 1 worker, "
+        print(f"  bench tune, {t['rounds']} x {t['trials']} trials each ({t['setup']}): {one['per_minute']:.1f} "
+              f"trials/min with 1 worker, "
               f"{two['per_minute']:.1f} with 2: {t['speedup']:.2f}x ({t['steady_speedup']:.2f}x without the "
-              f"workers' start-up)")
+              f"workers' start-up); cores busy {one['cores_busy']:.2f} with 1 worker, {two['cores_busy']:.2f} with 2")
     if "suite" in out:
         s = out["suite"]
         print(f"  {s['paths']}: {s['one_worker_s']:.0f} s with 1 worker, {s['two_workers_s']:.0f} s with 2: "

@@ -160,8 +160,8 @@ def print_outcome(outcome: Outcome, plan, report, plots: dict) -> None:
 def _print_bound(best) -> None:
     """On the filter bench: the best filter's error std against the estimation bound."""
     for term, bound in best.terms.items():
-        if term.endswith(" bound_deg") and bound:
-            scenario = term[:-len(" bound_deg")]
+        scenario = term[:-len(" bound_deg")]
+        if term.endswith(" bound_deg") and bound and f"{scenario} settle_s" in best.terms:   # a bench ride
             std = best.terms.get(f"{scenario} std_deg")
             if std is not None:
                 print(f"  on the filter bench ({scenario}): the best's error std is {std / bound:.2f}x the "

@@ -24,6 +24,7 @@ import argparse
 import math
 import os
 import random
+import resource
 import statistics
 import subprocess
 import sys
@@ -331,7 +332,8 @@ def replay_into_firmware(tlog: Path, baud: int) -> tuple[int, float]:
 
 
 # -- the command -----------------------------------------------------------------------
-TUNE_TRIALS = 12            # bench tune's scaling: the same candidates with 1 and with 2 workers
+TUNE_TRIALS = 12            # bench tune's scaling: the same candidates with 1 and with 2 workers,
+TUNE_ROUNDS = 2             # in runs that alternate, this many of each
 
 
 def tune_candidates(space, count: int, seed: int = 0) -> list[dict[str, float]]:
@@ -349,32 +351,54 @@ def tune_candidates(space, count: int, seed: int = 0) -> list[dict[str, float]]:
     return points
 
 
-def tune_scaling(elf: Path, trials: int = TUNE_TRIALS) -> dict:
-    """bench tune's trials per minute with 1 and with 2 worker processes, riding the same candidates
-    (the filter's set-up, one seed): over the whole run, and between its first trial's start and its
-    last one's end (without the workers' start-up)."""
-    from bench.tune.evaluate import TuneSetup
-    from bench.tune.study import make_plan, open_study, run_study
+def _cpu_s() -> float:
+    """CPU seconds of this process and of every descendant it has waited for (the workers, whose
+    harnesses they waited for)."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
-    setup = TuneSetup("filter", seeds=(1,), firmware=elf)
-    out: dict = {"trials": trials, "setup": "filter: seed robot, stand and default, seed 1, 10 s rides"}
+
+def tune_scaling(elf: Path, trials: int = TUNE_TRIALS, rounds: int = TUNE_ROUNDS) -> dict:
+    """bench tune's trials per minute with 1 and with 2 worker processes, riding the same candidates
+    (the filter's set-up, one seed), in alternating runs (1, 2, 1, 2, ...) so that the machine's
+    drift falls on both: over the whole runs, and between each run's first trial's start and its
+    last one's end (without the workers' start-up); and how many cores the runs kept busy."""
+    setup_label = "filter: seed robot, stand and default, seed 1, 10 s rides"
+    totals = {w: {"complete": 0, "wall_s": 0.0, "span_s": 0.0, "cpu_s": 0.0} for w in (1, 2)}
     with tempfile.TemporaryDirectory(prefix="bench-perf-tune-") as tmp:
-        for workers in (1, 2):
-            plan = make_plan(setup, trials=trials, workers=workers, storage=str(Path(tmp) / f"{workers}.sqlite3"),
-                             study=f"workers{workers}")
-            study = open_study(plan)        # its first trial is the paper's reference; then the same draws
-            for point in tune_candidates(plan.space, trials - 1):
-                study.enqueue_trial(point)
-            report = run_study(plan)
-            done = [t for t in open_study(plan).trials if t.datetime_complete is not None]
-            span_s = (max(t.datetime_complete for t in done) - min(t.datetime_start for t in done)).total_seconds()
-            out[f"workers_{workers}"] = {"complete": len(done), "wall_s": report.wall_s,
-                                         "per_minute": 60 * len(done) / report.wall_s,
-                                         "steady_per_minute": 60 * len(done) / span_s}
+        for index in range(rounds):
+            for workers in (1, 2):
+                run = _tune_run(elf, trials, workers, Path(tmp) / f"{index}-{workers}.sqlite3")
+                for key, value in run.items():
+                    totals[workers][key] += value
+    out: dict = {"trials": trials, "rounds": rounds, "setup": setup_label}
+    for workers, total in totals.items():
+        out[f"workers_{workers}"] = {"complete": total["complete"], "wall_s": total["wall_s"],
+                                     "per_minute": 60 * total["complete"] / total["wall_s"],
+                                     "steady_per_minute": 60 * total["complete"] / total["span_s"],
+                                     "cores_busy": total["cpu_s"] / total["wall_s"]}
     one, two = out["workers_1"], out["workers_2"]
     out["speedup"] = two["per_minute"] / one["per_minute"]
     out["steady_speedup"] = two["steady_per_minute"] / one["steady_per_minute"]
     return out
+
+
+def _tune_run(elf: Path, trials: int, workers: int, storage: Path) -> dict:
+    """One study of `trials` fixed candidates with `workers` workers: its counts, times and CPU."""
+    from bench.tune.evaluate import TuneSetup
+    from bench.tune.study import make_plan, open_study, run_study
+
+    plan = make_plan(TuneSetup("filter", seeds=(1,), firmware=elf), trials=trials, workers=workers,
+                     storage=str(storage), study="scaling")
+    study = open_study(plan)        # its first trials are the references; then the same draws every run
+    for point in tune_candidates(plan.space, trials):
+        study.enqueue_trial(point)
+    cpu_before = _cpu_s()
+    report = run_study(plan)
+    cpu_s = _cpu_s() - cpu_before
+    done = [t for t in open_study(plan).trials if t.datetime_complete is not None]
+    span_s = (max(t.datetime_complete for t in done) - min(t.datetime_start for t in done)).total_seconds()
+    return {"complete": len(done), "wall_s": report.wall_s, "span_s": span_s, "cpu_s": cpu_s}
 
 
 def run(args: argparse.Namespace) -> dict:

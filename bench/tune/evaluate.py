@@ -57,10 +57,7 @@ def ride_one(setup: TuneSetup, params: dict[str, float], robot: str, scenario: s
     ride = run_ride(spec)
     summary = ride.summary
     fell_at_s = None if summary.balanced else summary.fell_at_s
-    cost = ride_cost(setup.what, ride.runner.log, setup.duration_s, fell_at_s, on_bench)
-    if on_bench and summary.est_bound_deg is not None:    # what no filter can beat here (costs nothing)
-        cost.terms["bound_deg"] = summary.est_bound_deg
-    return cost
+    return ride_cost(setup.what, ride.runner.log, setup.duration_s, fell_at_s, on_bench, summary.est_bound_deg)
 
 
 def evaluate(setup: TuneSetup, params: dict[str, float]) -> Evaluation:

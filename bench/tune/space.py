@@ -3,11 +3,12 @@
 The bounds, defaults and types come from the table in firmware/core/params.c, through the
 host build of the firmware's core (params_info), so nothing is typed again here. A
 parameter whose range spans decades is searched on a log scale: one whose table bounds are
-both positive and SPAN_DECADES or more apart, or one whose lower bound is 0 while its
-reference values (the firmware's default, the paper's) are all positive and REF_HEADROOM or
-more times below its upper bound (the PID gains: 0..100,000). A log-scale range is narrowed to the reference values
-divided and multiplied by `span` (default 100), within the table's bounds; the others are
-searched over the table's whole range.
+both positive and SPAN_DECADES or more apart (searched over the whole range), or one whose
+lower bound is 0 while its reference values (the firmware's default, the paper's) are all
+positive and REF_HEADROOM or more times below its upper bound (the PID gains: 0..100,000),
+searched from the references divided by `span` (default 100) to the references times `span`
+within the table's upper bound: 0 has no place on a log scale. The others are searched over
+the table's whole range.
 """
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 
 from bench.errors import BenchError
 
-SPAN = 100.0                # a log-scale range: the reference values / SPAN .. * SPAN
+SPAN = 100.0                # a gain's log-scale range: the reference values / SPAN .. * SPAN
 SPAN_DECADES = 100.0        # bounds this far apart (max / min) make a log scale
 REF_HEADROOM = 10.0         # with a lower bound of 0: the upper bound this far above the references
 INTEGER_TYPES = (1, 3, 6)   # MAV_PARAM_TYPE UINT8, UINT16, INT32 (params.h)
@@ -94,7 +95,9 @@ def dimension(row: TableRow, references: tuple[float, ...] = (), span: float = S
         if row.high <= row.low:
             raise SpaceError(f"{row.name}: the firmware's range {row.low:g}..{row.high:g} leaves nothing to search")
         return Dimension(row.name, row.low, row.high, False, integer, row.default)
-    low = max(row.low if row.low > 0 else 0.0, min(positive) / span)
+    if log_by_bounds:
+        return Dimension(row.name, row.low, row.high, True, integer, row.default)
+    low = min(positive) / span      # 0 has no place on a log scale: the references set the floor
     high = min(row.high, max(positive) * span)
     return Dimension(row.name, low, high, True, integer, row.default)
 

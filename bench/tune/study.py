@@ -35,6 +35,7 @@ from pathlib import Path
 
 from bench.errors import BenchError
 from bench.hil.paper import PAPER
+from bench.tune import costs
 from bench.tune.evaluate import TuneSetup, evaluate
 from bench.tune.space import WHAT, Dimension, search_space
 
@@ -78,7 +79,8 @@ class Plan:
         setup = self.setup
         return {"what": setup.what, "params": list(self.names), "robots": list(setup.robots),
                 "scenarios": list(setup.scenarios), "seeds": list(setup.seeds), "duration_s": setup.duration_s,
-                "base": setup.base, "firmware_sha256": firmware_sha256(setup.firmware)}
+                "base": setup.base, "space": [[d.name, d.low, d.high, d.log] for d in self.space],
+                "costs": costs.definition()}
 
     def study_name(self) -> str:
         """The study's name: --study, else what, robots and a hash of the set-up."""
@@ -196,9 +198,11 @@ def _first_line(error: Exception) -> str:
     return str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
 
 
-def open_study(plan: Plan, storage=None, sampler=None):
+def open_study(plan: Plan, storage=None, sampler=None, warn: bool = False):
     """Create the plan's study (with the paper's reference as its first trial) or load it; TuneError
-    when a study of that name was made for another set-up."""
+    when a study of that name was made for another set-up. warn: say on stderr when its trials rode
+    another firmware image (a rebuild at another commit changes the image's version string, so it
+    is not refused)."""
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)    # not a line per trial: the bench has its own
@@ -209,8 +213,11 @@ def open_study(plan: Plan, storage=None, sampler=None):
     except optuna.exceptions.DuplicatedStudyError:
         study = optuna.load_study(storage=storage, study_name=name, sampler=sampler)
         _check_identity(plan, study)
+        if warn:
+            _check_firmware(plan, study)
         return study
     study.set_user_attr("setup", plan.identity())
+    study.set_user_attr("firmware_sha256", firmware_sha256(plan.setup.firmware))
     study.set_user_attr("reference_params", reference_params(plan.names, plan.space))
     paper = reference_params(plan.names, plan.space)
     study.enqueue_trial(paper, user_attrs={"reference": REFERENCE})
@@ -235,6 +242,14 @@ def _check_identity(plan: Plan, study) -> None:
         shown = ", ".join(f"{k} {stored.get(k)} (now {wanted[k]})" for k in differs)
         raise TuneError(f"study {study.study_name!r} in {plan.storage_url()} was made with other {shown}: "
                         f"its trials are not comparable; give another --study, or the same options")
+
+
+def _check_firmware(plan: Plan, study) -> None:
+    stored, now = study.user_attrs.get("firmware_sha256"), firmware_sha256(plan.setup.firmware)
+    if stored and now and stored != now:
+        print(f"bench tune: warning: study {study.study_name!r} has trials of another firmware image "
+              f"(SHA-256 {stored[:12]}, now {now[:12]}); if the firmware's behaviour changed, start afresh "
+              f"with another --study", file=sys.stderr)
 
 
 def make_sampler(name: str, seed: int | None):
@@ -448,7 +463,7 @@ class RunReport:
 def run_study(plan: Plan, progress: Callable[[Progress], None] | None = None) -> RunReport:
     """Run plan.workers worker processes on the study until it has plan.trials complete trials.
     KeyboardInterrupt (after the workers have queued their trials again) on Ctrl-C."""
-    study = open_study(plan)          # created here once, before the workers race to
+    study = open_study(plan, warn=True)     # created here once, before the workers race to
     context = multiprocessing.get_context("spawn")
     results = context.Queue()
     started = time.monotonic()

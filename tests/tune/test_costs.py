@@ -112,3 +112,25 @@ def test_a_variance_of_zero_makes_the_nees_infinite_not_an_error():
 
 def test_a_ride_with_no_step_costs_two_falls():
     assert ride_cost("filter", StepLog(), RIDE_S, None).cost == 2 * FALL_COST, "an empty ride is not the worst"
+
+
+def test_on_the_filter_bench_the_std_is_the_settled_filters():
+    sigma = math.radians(0.02)
+    draws = gaussian(sigma, seed=3)
+    slow = step_log(lambda t, i: math.radians(4.0) * math.exp(-t / 0.8) + draws(t, i))
+    bench = filter_terms(slow, RIDE_S, on_bench=True)
+    assert bench["settle_s"] == pytest.approx(0.8 * math.log(4.0), abs=0.05), f"settle time: {bench}"
+    assert bench["std_deg"] == pytest.approx(0.02, rel=0.15), f"the settled noise is 0.02 deg: {bench}"
+    wheels = filter_terms(slow, RIDE_S, on_bench=False)
+    assert wheels["std_deg"] > 1.3 * bench["std_deg"], f"off the bench the start-up counts in the std: {wheels}"
+
+
+def test_the_noise_is_counted_in_bounds_of_the_robot():
+    log = step_log(gaussian(math.radians(0.05)))
+    with_bound = filter_terms(log, RIDE_S, on_bench=False, bound_deg=0.025)
+    assert with_bound["noise_x_bound"] == pytest.approx(with_bound["std_deg"] / 0.025), f"{with_bound}"
+    assert with_bound["noise_x_bound"] == pytest.approx(2.0, rel=0.05), "0.05 deg of noise is 2 bounds of 0.025"
+    without = filter_terms(log, RIDE_S, on_bench=False)
+    assert without["noise_x_bound"] == without["std_deg"], f"without a bound the noise is in degrees: {without}"
+    assert ride_cost("filter", log, RIDE_S, None, bound_deg=0.025).cost > ride_cost(
+        "filter", log, RIDE_S, None, bound_deg=0.05).cost, "the same noise costs less on noisier sensors"

@@ -39,12 +39,17 @@ def test_parameters_spanning_decades_are_searched_on_a_log_scale(table):
             f"{name} is not searched over the firmware's whole range: {space[name]}")
 
 
-def test_a_log_range_is_the_references_over_and_times_the_span():
+def test_a_gain_from_zero_is_searched_from_the_references_over_the_span_to_times_it():
     row = TableRow("GAIN", "", 9, default=10.0, low=0.0, high=1e6)
     dim = dimension(row, references=(40.0,), span=100.0)
     assert dim.log and math.isclose(dim.low, 0.1) and math.isclose(dim.high, 4000.0), f"{dim}"
-    capped = dimension(TableRow("Q", "", 9, default=1.0, low=0.5, high=1e3), span=100.0)
-    assert capped.low == 0.5 and capped.high == 100.0, f"the table's bounds do not cap the range: {capped}"
+    capped = dimension(TableRow("GAIN", "", 9, default=10.0, low=0.0, high=200.0), span=100.0)
+    assert capped.log and capped.high == 200.0, f"the table's upper bound does not cap the range: {capped}"
+
+
+def test_a_positive_range_over_decades_is_searched_whole():
+    dim = dimension(TableRow("Q", "", 9, default=1e-3, low=1e-7, high=10.0), references=(0.05,))
+    assert dim.log and (dim.low, dim.high) == (1e-7, 10.0), f"not the table's whole range: {dim}"
 
 
 def test_integer_parameters_stay_integers():

@@ -204,3 +204,13 @@ def test_the_gp_sampler_without_pytorch_says_what_to_install(sim_firmware, tmp_p
         pass
     proc = run_tune(tmp_path, sim_firmware, *QUICK, "--trials", "1", "--workers", "1", "--sampler", "gp")
     assert proc.returncode == 2 and "--sampler gp needs PyTorch and SciPy" in proc.stderr, proc.stderr[-2000:]
+
+
+def test_another_firmware_image_is_named_on_resume(sim_firmware, tmp_path):
+    report(run_tune(tmp_path, sim_firmware, *QUICK, "--trials", "1", "--workers", "1", "--json", "--no-plots"))
+    other = tmp_path / "other.elf"
+    other.write_bytes(sim_firmware.read_bytes() + b"\0")     # another image, the same program
+    proc = run_tune(tmp_path, other, *QUICK, "--trials", "2", "--workers", "1", "--json", "--no-plots")
+    out = report(proc)
+    assert out["trials"]["complete"] == 2, f"the study was not resumed on the other image: {out['trials']}"
+    assert "has trials of another firmware image" in proc.stderr, proc.stderr[-2000:]
