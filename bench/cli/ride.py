@@ -158,5 +158,5 @@ def add_parser(sub) -> None:
                            "its pty as long for the next sample (default 500; 0 when the cores are shared with "
                            "other jobs)")
     ride.add_argument("--json", action="store_true", help="print exactly one JSON object")
-    add_viewer_options(ride, ports=False)
+    add_viewer_options(ride)
     ride.set_defaults(func=cmd_ride)

@@ -34,6 +34,14 @@ def web_viewer_url(web_port: int, grpc_url: str) -> str:
     return f"http://localhost:{web_port}/?url={quote(grpc_url, safe='')}"
 
 
+def serve_warning(web_port: int, grpc_port: int) -> str:
+    """What --serve exposes: rerun's web and gRPC servers listen on every interface, unnarrowable."""
+    return (f"bench: warning: the web viewer (port {web_port}) and its data (port {grpc_port}) listen on every "
+            f"network interface (rerun has no option to narrow it): on a shared network keep the ports to this "
+            f"machine with a firewall rule, or reach them from the viewer's machine through SSH, "
+            f"ssh -L {web_port}:localhost:{web_port} -L {grpc_port}:localhost:{grpc_port} THIS_HOST")
+
+
 def _check_port_free(port: int, option: str) -> None:
     """ViewerError naming the option when port is taken (rerun's servers listen on every interface)."""
     with socket.socket() as probe:
@@ -79,6 +87,7 @@ class Viewer:
         grpc_url = self.recording.serve_grpc(grpc_port=output.grpc_port, default_blueprint=blueprint)
         rr.serve_web_viewer(web_port=output.web_port, open_browser=False, connect_to=grpc_url)
         self.url = web_viewer_url(output.web_port, grpc_url)
+        print(serve_warning(output.web_port, output.grpc_port), file=sys.stderr, flush=True)
 
     def _spawn(self, blueprint: rrb.Blueprint) -> None:
         if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
