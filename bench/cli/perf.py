@@ -5,6 +5,7 @@ import argparse
 import json
 
 from bench.cli.options import baud as _baud, duration as _duration
+from bench.cli.progress import close, progress_bar
 from bench.link import DEFAULT_BAUD
 from bench.tools.perf import CPU_HZ, run
 
@@ -83,7 +84,11 @@ def add_parser(sub) -> None:
 
 def cmd_perf(args: argparse.Namespace) -> int:
     """`bench perf`: run the benchmarks and print them."""
-    out = run(args)
+    bar = progress_bar("parts", enabled=not args.json)
+    try:
+        out = run(args, bar)
+    finally:
+        close(bar)
     if args.json:
         print(json.dumps(out))
     else:

@@ -6,13 +6,13 @@ import json
 import math
 import sys
 import time
-from collections.abc import Callable
 from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bench.cli.common import OptionError, add_viewer_options, check_outputs, output_from_args, parse_set, wants_viewer
 from bench.cli.options import baud as _baud, number as _number
+from bench.cli.progress import close, progress_bar
 from bench.hil.replay import ReplayError, ReplayReport, replay_into
 from bench.hil.sensor_replay import is_sensor_recording, replay_sensors_into_sim
 from bench.hil.sensor_ride import SENSOR_BAUD
@@ -87,11 +87,16 @@ def cmd_replay_into(args) -> int:
     if not (math.isfinite(tolerance) and tolerance >= 0):
         raise ReplayError(f"--tolerance {tolerance}: give a non-negative number")
     firmware = Path(args.firmware) if args.firmware else None
-    if _replay_level(args, path) == "sensors":
-        report = replay_sensors_into_sim(path, firmware=firmware, overrides=overrides, tolerance=tolerance)
-    else:
-        report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD, firmware=firmware,
-                             overrides=overrides, tolerance=tolerance)
+    bar = progress_bar("samples", enabled=not args.json)
+    try:
+        if _replay_level(args, path) == "sensors":
+            report = replay_sensors_into_sim(path, firmware=firmware, overrides=overrides, tolerance=tolerance,
+                                             progress=bar)
+        else:
+            report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD, firmware=firmware,
+                                 overrides=overrides, tolerance=tolerance, progress=bar)
+    finally:
+        close(bar)
     if report.damage:
         print(f"bench: {path}: replayed up to the {report.damage}", file=sys.stderr)
     if args.json:
@@ -112,18 +117,6 @@ def _replay_level(args, path: Path) -> str:
     return level
 
 
-def _byte_progress(size_bytes: int) -> Callable[[int], None] | None:
-    if not sys.stderr.isatty() or size_bytes == 0:
-        return None
-
-    def show(offset: int) -> None:
-        width = 40
-        filled = width * offset // size_bytes
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {offset * 100 // size_bytes:3d} %")
-        sys.stderr.flush()
-    return show
-
-
 def _replay_speed(args: argparse.Namespace, output: ViewerOutput) -> float:
     if args.speed is not None:
         return args.speed
@@ -140,7 +133,8 @@ def cmd_replay_view(args: argparse.Namespace) -> int:
     output = output_from_args(args)
     viewer = Viewer(output, name=path.stem)
     started = time.monotonic()
-    progress = _byte_progress(reader.size)
+    bar = progress_bar("bytes", enabled=reader.size > 0)
+    progress = None if bar is None else (lambda offset: bar(offset, reader.size))
     speed = _replay_speed(args, output)
     try:
         if speed <= 0:
@@ -149,9 +143,9 @@ def cmd_replay_view(args: argparse.Namespace) -> int:
             count = replay_records(viewer.logger, first, rest, speed, progress)
     finally:
         viewer.close()
-    if progress is not None:
-        progress(reader.size if reader.damage is None else reader.damage.offset)
-        sys.stderr.write("\n")
+    if bar is not None:
+        bar(reader.size if reader.damage is None else reader.damage.offset, reader.size)
+        bar.close()
     _report_replay(path, count, time.monotonic() - started, output, reader)
     viewer.serve_until_interrupted()
     return 0

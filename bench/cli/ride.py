@@ -5,7 +5,6 @@ import argparse
 import contextlib
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 from bench.cli.common import (
@@ -17,6 +16,7 @@ from bench.cli.common import (
     wants_viewer,
 )
 from bench.cli.options import duration as _duration, seed as _seed, spin_us as _spin_us
+from bench.cli.progress import close, progress_bar
 from bench.hil.ride import INJECTION_POINTS, RideSpec, run_ride
 from bench.hil.runner import WARMUP_S
 from bench.hil.scenario import load_scenario
@@ -46,16 +46,6 @@ def _default_record(args: argparse.Namespace) -> Path:
     return Path("rides") / f"{stem}.tlog"
 
 
-def _progress_bar(done: int, total: int) -> None:
-    if done == total or done % 25 == 0:
-        width = 40
-        filled = width * done // total
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} steps")
-        if done == total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
-
-
 def cmd_ride(args: argparse.Namespace) -> int:
     """A lockstep ride of the firmware against the plant; falls are results, not errors."""
     record = Path(args.record) if args.record else _default_record(args)
@@ -67,9 +57,12 @@ def cmd_ride(args: argparse.Namespace) -> int:
                     overrides=dict(args.set or []), paper=args.paper, seed=args.seed, record=record,
                     link_faults=_link_faults(args), spin_s=args.spin_us * 1e-6, inject=args.inject,
                     taps=(view.tap,) if view is not None else ())
-    progress = _progress_bar if sys.stderr.isatty() and not args.json else None
-    with view or contextlib.nullcontext():
-        summary = run_ride(spec, progress).summary
+    bar = progress_bar("steps", enabled=not args.json)
+    try:
+        with view or contextlib.nullcontext():
+            summary = run_ride(spec, bar).summary
+    finally:
+        close(bar)
     if args.json:
         print(json.dumps(dataclasses.asdict(summary)))
     else:

@@ -10,10 +10,12 @@ import json
 import math
 import os
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from bench.cli.common import check_output, parse_set
 from bench.cli.options import baud as _baud, count as _count, duration as _duration, seed as _seed
+from bench.cli.progress import progress_bar
 from bench.errors import BenchError
 from bench.link import DEFAULT_BAUD
 from bench.tune.evaluate import TuneSetup
@@ -90,31 +92,18 @@ def setup_from_args(args: argparse.Namespace) -> TuneSetup:
                      duration_s=args.duration, firmware=firmware, base=dict(args.set or []))
 
 
-class ProgressBar:
-    """Trials done and the best so far, on stderr: a bar on a terminal, a line per new trial elsewhere."""
+def trials_bar(args: argparse.Namespace) -> Callable[[Progress], None] | None:
+    """The study's progress as a bar on a terminal: trials complete of --trials, best so far."""
+    bar = progress_bar("trials", enabled=not (args.json or args.quiet))
+    if bar is None:
+        return None
 
-    def __init__(self, stream=sys.stderr):
-        self.stream = stream
-        self.tty = stream.isatty()
-        self.shown = -1
-
-    def __call__(self, p: Progress) -> None:
+    def show(p: Progress) -> None:
         best = "-" if p.best_cost is None else f"{p.best_cost:.4g} (trial {p.best_number})"
-        line = f"{p.complete}/{p.target} trials, best {best}, {p.running} running, {p.failed} failed"
-        if self.tty:
-            width = 30
-            filled = width * min(p.complete, p.target) // p.target if p.target else width
-            self.stream.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {line}   ")
-        elif p.complete != self.shown:
-            self.stream.write(f"bench tune: {line}\n")
-        self.shown = p.complete
-        self.stream.flush()
+        bar(p.complete, p.target, f"best {best}, {p.running} running, {p.failed} failed")
 
-    def close(self) -> None:
-        """End the bar's line."""
-        if self.tty and self.shown >= 0:
-            self.stream.write("\n")
-            self.stream.flush()
+    show.close = bar.close
+    return show
 
 
 def _fmt(value) -> str:
@@ -201,7 +190,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
     plan = make_plan(setup, args.params, trials=args.trials, workers=args.workers, storage=args.storage,
                      study=args.study, sampler=args.sampler, sampler_seed=args.sampler_seed,
                      heartbeat_s=args.heartbeat)
-    bar = ProgressBar() if not args.quiet else None
+    bar = trials_bar(args)
     try:
         report = run_study(plan, bar)
     except KeyboardInterrupt:
@@ -210,8 +199,9 @@ def cmd_tune(args: argparse.Namespace) -> int:
         print(f"bench: interrupted; the study {plan.study_name()} is kept in {plan.storage_url()}: run the same "
               f"command again to resume", file=sys.stderr)
         return 130
-    if bar is not None:
-        bar.close()
+    finally:
+        if bar is not None:
+            bar.close()
     study = open_study(plan)
     found = outcome(plan, study)
     plots = _plots(args, plan, study)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -84,8 +85,10 @@ def read_sensor_recording(path: Path) -> SensorRecording:
 class RecordedSensors(PlantOnEvents):
     """Answers the firmware's reads from a recording, in order; notes the motor outputs at each gyro read."""
 
-    def __init__(self, channel: SensorChannel, recording: SensorRecording):
+    def __init__(self, channel: SensorChannel, recording: SensorRecording,
+                 progress: Callable[[int, int], None] | None = None):
         super().__init__(channel, None, duration_s=0.0)
+        self.reads_progress = progress
         self.recording = recording
         self.next_read = 0
         self.pwm_at_gyro_reads: list[tuple[int, int]] = []
@@ -103,6 +106,8 @@ class RecordedSensors(PlantOnEvents):
         if request.chip == GYRO:
             self.pwm_at_gyro_reads.append(self._pwm)
         self.next_read += 1
+        if self.reads_progress is not None:
+            self.reads_progress(self.next_read, len(self.recording.reads))
         return self.next_read < len(self.recording.reads)
 
 
@@ -151,8 +156,9 @@ class SensorComparison:
 
 
 def replay_sensors_into_sim(path: Path, *, firmware: Path | None, overrides: dict[str, float],
-                            tolerance: float = 0.0) -> ReplayReport:
-    """Replay a sensor-level recording into the firmware in simavr at sensor level and compare."""
+                            tolerance: float = 0.0, progress: Callable[[int, int], None] | None = None) -> ReplayReport:
+    """Replay a sensor-level recording into the firmware in simavr at sensor level and compare;
+    progress(reads answered, reads recorded)."""
     from bench.sim import build_firmware
 
     recording = read_sensor_recording(Path(path))
@@ -162,7 +168,7 @@ def replay_sensors_into_sim(path: Path, *, firmware: Path | None, overrides: dic
         eeprom = Path(workdir) / "eeprom.bin"
         params, _ = save_parameters(elf, overrides, eeprom, recorded=recording.params)
         channel = SensorChannel()
-        served = RecordedSensors(channel, recording)
+        served = RecordedSensors(channel, recording, progress)
         telemetry: list = []
         serve_sensor_ride(elf, eeprom, served, channel, telemetry, [])
     if served.error is not None:

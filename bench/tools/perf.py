@@ -30,6 +30,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -401,35 +402,68 @@ def _tune_run(elf: Path, trials: int, workers: int, storage: Path) -> dict:
     return {"complete": len(done), "wall_s": report.wall_s, "span_s": span_s, "cpu_s": cpu_s}
 
 
-def run(args: argparse.Namespace) -> dict:
-    """All the benchmarks the arguments ask for; one JSON-able dict of results."""
+def run(args: argparse.Namespace, progress: Callable[[int, int, str], None] | None = None) -> dict:
+    """All the benchmarks the arguments ask for; one JSON-able dict of results. progress(parts done,
+    parts, the part starting) before each part."""
+    parts = _parts(args)
+    step = _Steps(parts, progress)
     out: dict = {}
     with tempfile.TemporaryDirectory(prefix="bench-perf-") as tmp:
         record = Path(tmp) / "ride.tlog"
         spec = RideSpec(baud=args.baud, robot=args.robot, scenario=args.scenario, record=record)
+        step("the closed loop")
         loop, trajectory, params = closed_loop(spec, args.duration)
         period_us = int(round(params["LOOP_MS"] * 1000))
+        step("the plant alone")
         alone_plant = plant_alone(spec, trajectory, period_us / 1e6)
         canned = (spec, trajectory.samples[:loop.steps], {**load_scenario(spec.scenario).params}, period_us)
+        step("the firmware alone")
         alone_fw = firmware_alone(*canned)
         out["loop"] = _loop_report(loop, alone_plant, alone_fw, args.baud, period_us / 1e6)
         out["loop"]["firmware_one_instruction_per_call"] = _alone_report(firmware_alone(*canned, exact_stack=True))
         if not args.skip_sensors:
+            step("the sensor level")
             out["sensor_level"] = sensor_level(RideSpec(robot=args.robot, scenario=args.scenario), args.duration, loop)
         if not args.skip_firmware:
+            step("cycles and sizes")
             elf = build_firmware(args.baud)
             out["cycles"] = filter_cycles(elf)
             out["builds"] = {
                 f"baud{b}": build_sizes(build_firmware(b)) for b in sorted({args.baud, 115200, DEFAULT_BAUD})
             }
         if not args.skip_replay:
+            step("replay")
             out["replay"] = _replay_report(record, Path(tmp), args.replay_minutes, args.baud, loop.steps)
     if args.tune:
+        step("bench tune's workers")
         out["tune"] = tune_scaling(build_firmware(DEFAULT_BAUD))
     if args.suite:
+        step("the suite")
         one, two = suite_seconds(1), suite_seconds(2)
         out["suite"] = {"paths": "tests/closed_loop", "one_worker_s": one, "two_workers_s": two, "speedup": one / two}
+    step.done()
     return out
+
+
+def _parts(args: argparse.Namespace) -> int:
+    """How many parts run() will run for these arguments."""
+    return 3 + sum((not args.skip_sensors, not args.skip_firmware, not args.skip_replay, args.tune, args.suite))
+
+
+class _Steps:
+    """Counts run()'s parts for its progress callback."""
+
+    def __init__(self, parts: int, progress):
+        self.parts, self.progress, self.done_parts = parts, progress, 0
+
+    def __call__(self, name: str) -> None:
+        if self.progress is not None:
+            self.progress(self.done_parts, self.parts, name)
+        self.done_parts += 1
+
+    def done(self) -> None:
+        if self.progress is not None:
+            self.progress(self.parts, self.parts, "done")
 
 
 def _loop_report(loop: LoopFigures, plant: LoopFigures, firmware: LoopFigures, baud: int, period_s: float) -> dict:

@@ -79,7 +79,8 @@ def test_the_text_report_sets_the_best_beside_the_paper(sim_firmware, tmp_path):
         assert any(line.strip().startswith(term + " ") for line in lines), f"no row for {term}:\n{proc.stdout}"
     assert "x the estimation bound" in proc.stdout, f"no comparison with the bound:\n{proc.stdout}"
     assert "improvement over the paper" in proc.stdout, proc.stdout
-    assert "2/2 trials, best" in proc.stderr, f"no progress on stderr:\n{proc.stderr}"
+    assert "\r" not in proc.stderr and "trials, best" not in proc.stderr, (
+        f"a progress bar on a stderr that is no terminal:\n{proc.stderr}")
 
 
 def test_two_workers_share_one_study(sim_firmware, tmp_path):
