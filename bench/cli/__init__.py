@@ -20,6 +20,8 @@
                [--seeds 1,2,3] [--trials N] [--workers N] [--storage URL] [--study NAME] [--sampler tpe|cmaes|gp]
                [--json] [--apply --target DEVICE]
         an optuna study of the firmware's parameters, every trial rides in simavr (bench.tune); resumable.
+    bench report [--out DIR] [--robot NAME|FILE] [--seed N] [--json]
+        the paper's experiments (figures 4-8, the title claim) from real rides, as PNGs and an index.html.
     bench perf [--suite] [--json] ...
         the benchmarks (bench.tools.perf).
 
@@ -30,11 +32,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from bench.cli import boot, calibrate, perf, replay, ride, tune, view
+from bench.cli import boot, calibrate, perf, replay, report, ride, tune, view
 from bench.cli.common import EXIT_ERROR, BenchParser
 from bench.errors import BenchError
 
-SUBCOMMANDS = (ride, boot, calibrate, view, replay, tune, perf)
+SUBCOMMANDS = (ride, boot, calibrate, view, replay, tune, report, perf)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ import tempfile
 from pathlib import Path
 
 from bench.hil.ride import RideSpec, run_ride
-from bench.hil.scenario import list_scenarios
+from bench.hil.scenario import list_scenarios, load_scenario
 
 CONTROLLERS = {"paper": True, "default": False}    # name: ride with the paper's parameters
 HEADER = ("| scenario | controller | filter | balanced | max pitch (deg) | settle (s) | estimate rms (deg) "
@@ -47,11 +47,14 @@ def main(argv: list[str] | None = None) -> int:
     print(HEADER)
     with tempfile.TemporaryDirectory() as tmp:
         for name in list_scenarios():
+            # faults of the I2C chips exist only at sensor level: such a scenario is ridden there
+            inject = "sensors" if load_scenario(name).bus_faults else "hil"
+            label = f"{name} (sensor level)" if inject == "sensors" else name
             for controller, paper in CONTROLLERS.items():
                 spec = RideSpec(firmware=args.firmware, robot=args.robot, scenario=name, seed=args.seed,
-                                duration_s=args.duration, paper=paper,
+                                duration_s=args.duration, paper=paper, inject=inject,
                                 record=Path(tmp) / f"{name}-{controller}.tlog")
-                print(row(name, controller, run_ride(spec).summary), flush=True)
+                print(row(label, controller, run_ride(spec).summary), flush=True)
     return 0
 
 
