@@ -24,10 +24,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from bench.errors import BenchError
-from bench.hil.filter_bench import MOTORS_OFF
+from bench.hil.filter_bench import MOTORS_OFF, convergence
 from bench.hil.paper import PAPER, PAPER_FILTER
 from bench.hil.ride import RideSpec, run_ride
-from bench.hil.runner import WARMUP_S
+from bench.hil.runner import WARMUP_S, StepLog
 from bench.hil.scenario import list_scenarios, load_scenario
 from bench.mavlink.tlog import TlogReader
 from bench.tools.results import HEADER, row
@@ -74,6 +74,7 @@ class Source:
     series: list[Series] = field(default_factory=list)
     bars: list[Bar] = field(default_factory=list)
     hline: tuple[str, float] | None = None      # a labelled horizontal line (the bound)
+    table: list[dict] = field(default_factory=list)     # the figure's figures, one row per estimate
 
 
 # -- the recordings --------------------------------------------------------------------------------------------------
@@ -112,6 +113,14 @@ def _ride(out: Path, name: str, scenario: str, duration_s: float, params: dict, 
 def _series(out: Path, tlog: Path, kind: str, label: str) -> Series:
     t_s, y = recorded(tlog)[kind]
     return Series(label, kind, str(tlog.relative_to(out)), t_s, y)
+
+
+def convergence_row(series: Series) -> dict:
+    """The Figure 5 figures of an estimate's series (bench.hil.filter_bench.convergence)."""
+    log = StepLog(time_s=list(series.t_s), estimate_rad=[math.radians(v) for v in series.y])
+    fig = convergence(log)
+    return {"estimate": series.label, "t63 (s)": fig.t63_s, "overshoot (°)": fig.overshoot_deg,
+            "settled within 0.5° (s)": fig.settle_s, "final (°)": fig.final_deg}
 
 
 def _spread_deg(tlog: Path, kind: str) -> float:
@@ -157,8 +166,9 @@ class Experiments:
                  for i, (label, params) in enumerate(cases)]
         series = [_series(self.out, tlogs[0][1], "truth", "truth (5° stand)"),
                   _series(self.out, tlogs[0][1], "accel", "accelerometer angle")]
-        series += [_series(self.out, tlog, "estimate", label) for label, tlog in tlogs]
-        return Source(name, title, "time (s)", "pitch (°)", series)
+        estimates = [_series(self.out, tlog, "estimate", label) for label, tlog in tlogs]
+        return Source(name, title, "time (s)", "pitch (°)", series + estimates,
+                      table=[convergence_row(e) for e in estimates])
 
     def fig5(self) -> Source:
         return self._stand("fig5", "Figure 5: the estimate from its zero start on the filter bench (5° stand)",
@@ -251,7 +261,7 @@ def load_source(path: Path) -> Source:
     data = json.loads(Path(path).read_text())
     return Source(name=data["name"], title=data["title"], xlabel=data["xlabel"], ylabel=data["ylabel"],
                   series=[Series(**s) for s in data["series"]], bars=[Bar(**b) for b in data["bars"]],
-                  hline=tuple(data["hline"]) if data["hline"] else None)
+                  hline=tuple(data["hline"]) if data["hline"] else None, table=data.get("table", []))
 
 
 # -- the whole report -----------------------------------------------------------------------------------------------
@@ -295,7 +305,7 @@ def write_index(out: Path, sources: list[Source], rows: list[str], identity: dic
              f"{html.escape(identity['git'])}, image SHA-256 <code>{identity['sha256']}</code></p>"]
     for source in sources:
         parts.append(f"<h2>{html.escape(source.title)}</h2><img src='{source.name}.png' alt='{source.name}'>"
-                     f"<p>data: <a href='{source.name}.json'>{source.name}.json</a></p>")
+                     f"{_dict_table(source.table)}<p>data: <a href='{source.name}.json'>{source.name}.json</a></p>")
     parts.append("<h2>The default firmware on every scenario</h2>" + _html_table(HEADER, rows))
     page = ("<!doctype html><html><head><meta charset='utf-8'><title>balancebot report</title><style>"
             "body{font-family:sans-serif;max-width:1000px;margin:auto} table{border-collapse:collapse;font-size:12px}"
@@ -304,6 +314,21 @@ def write_index(out: Path, sources: list[Source], rows: list[str], identity: dic
     index = out / "index.html"
     index.write_text(page)
     return index
+
+
+def _dict_table(rows: list[dict]) -> str:
+    """rows (same keys) as an HTML table, numbers to 2 places, None as "never"; "" without rows."""
+    if not rows:
+        return ""
+
+    def cell(value) -> str:
+        if value is None:
+            return "never"
+        return f"{value:.2f}" if isinstance(value, float) else html.escape(str(value))
+
+    head = "".join(f"<th>{html.escape(k)}</th>" for k in rows[0])
+    body = "".join("<tr>" + "".join(f"<td>{cell(v)}</td>" for v in r.values()) + "</tr>" for r in rows)
+    return f"<table><tr>{head}</tr>{body}</table>"
 
 
 def _html_table(header: str, rows: list[str]) -> str:

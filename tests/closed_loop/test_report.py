@@ -113,3 +113,13 @@ def test_the_index_shows_every_figure_the_table_and_the_firmware(report_dir):
     assert hashlib.sha256(elf.read_bytes()).hexdigest() in page, "index.html does not name the firmware image"
     assert re.search(r"firmware [0-9a-f]{8}", page), "index.html does not give the firmware's git hash"
     assert page.count("<tr>") >= 10, "the scenario table has fewer than 10 rows"
+    assert page.count("<th>t63 (s)</th>") == 3, "figures 5-7 come without their convergence tables"
+
+
+def test_the_convergence_tables_are_the_figure_5_measures(report_dir):
+    out, _, _ = report_dir
+    rows = load_source(out / "fig5.json").table
+    assert [r["estimate"] for r in rows] == [s.label for s in load_source(out / "fig5.json").series
+                                             if s.kind == "estimate"], f"rows {rows}"
+    for r in rows:
+        assert 0.15 <= r["t63 (s)"] <= 0.8 and r["settled within 0.5° (s)"] <= 3.0, f"Figure 5 figures: {r}"
