@@ -69,10 +69,10 @@ def test_redraws_are_limited_but_the_end_is_always_drawn(terminal):
     assert "1000/1000 steps" in text, "the last update was not drawn"
 
 
-def run_on_terminal(argv: list[str], timeout_s: float = 240.0) -> tuple[int, str, str]:
-    """argv with stderr on a pty: exit status, stdout, and what the terminal showed."""
+def run_on_terminal(argv: list[str], cwd, timeout_s: float = 240.0) -> tuple[int, str, str]:
+    """argv in cwd with stderr on a pty: exit status, stdout, and what the terminal showed."""
     master, slave = os.openpty()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL)
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL, cwd=cwd)
     os.close(slave)
     shown, deadline = [], time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -91,18 +91,19 @@ def run_on_terminal(argv: list[str], timeout_s: float = 240.0) -> tuple[int, str
 def test_ride_replay_into_and_tune_draw_the_bar_on_a_terminal(sim_firmware, tmp_path):
     tlog = tmp_path / "ride.tlog"
     rc, _, shown = run_on_terminal([*BENCH, "ride", "--firmware", str(sim_firmware), "--duration", "1",
-                                    "--record", str(tlog)])
+                                    "--record", str(tlog)], tmp_path)
     assert rc == 0 and "100 % 100/100 steps" in shown, f"bench ride on a terminal (exit {rc}): {shown[-500:]!r}"
-    rc, _, shown = run_on_terminal([*BENCH, "replay", str(tlog), "--into", "sim", "--firmware", str(sim_firmware)])
+    rc, _, shown = run_on_terminal([*BENCH, "replay", str(tlog), "--into", "sim", "--firmware", str(sim_firmware)],
+                                   tmp_path)
     assert rc == 0 and "100 %" in shown and "samples" in shown, f"bench replay --into (exit {rc}): {shown[-500:]!r}"
     rc, _, shown = run_on_terminal([*BENCH, "tune", "--firmware", str(sim_firmware), "--scenarios", "stand",
                                     "--seeds", "1", "--duration", "1", "--trials", "2", "--workers", "1",
-                                    "--no-plots"], timeout_s=240)
+                                    "--no-plots"], tmp_path, timeout_s=240)
     assert rc == 0 and "2/2 trials, best" in shown, f"bench tune on a terminal (exit {rc}): {shown[-500:]!r}"
 
 
 def test_json_output_draws_no_bar_even_on_a_terminal(sim_firmware, tmp_path):
     rc, out, shown = run_on_terminal([*BENCH, "ride", "--firmware", str(sim_firmware), "--duration", "1",
-                                      "--record", str(tmp_path / "ride.tlog"), "--json"])
+                                      "--record", str(tmp_path / "ride.tlog"), "--json"], tmp_path)
     assert rc == 0 and json.loads(out)["steps"] == 100, f"exit {rc}: {out!r}"
     assert "\r[" not in shown, f"a bar with --json: {shown!r}"
