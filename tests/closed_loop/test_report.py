@@ -123,3 +123,23 @@ def test_the_convergence_tables_are_the_figure_5_measures(report_dir):
                                              if s.kind == "estimate"], f"rows {rows}"
     for r in rows:
         assert 0.15 <= r["t63 (s)"] <= 0.8 and r["settled within 0.5° (s)"] <= 3.0, f"Figure 5 figures: {r}"
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (("--robot", "nosuch"), "robot file .*nosuch.toml not found"),
+    (("--seed", "-1"), "expected a whole number >= 0"),
+])
+def test_bad_options_are_one_line(tmp_path, args, message):
+    proc = subprocess.run([sys.executable, "-m", "bench.cli", "report", "--out", str(tmp_path / "out"),
+                           "--skip-scenarios", *args], capture_output=True, text=True, timeout=120)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and re.search(message, lines[0]), f"{args}: {proc.stderr}"
+
+
+def test_an_out_that_is_a_file_is_refused_before_any_ride(tmp_path):
+    taken = tmp_path / "taken"
+    taken.write_text("not a folder")
+    proc = subprocess.run([sys.executable, "-m", "bench.cli", "report", "--out", str(taken)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "is a file, not a directory" in proc.stderr, proc.stderr
+    assert taken.read_text() == "not a folder", "the file given as --out was touched"
