@@ -123,7 +123,8 @@ class SimHarness:
                  imu: tuple[int, int, int, int, int, int] | None = None,
                  imu_reset_us: int | None = None, imu_reset_chip: str = "both",
                  imu_swap_bytes: bool = False, sensors: SensorChannel | None = None,
-                 i2c_faults: Sequence[I2CFault] = (), extra_args: tuple[str, ...] = ()):
+                 i2c_faults: Sequence[I2CFault] = (), reset_on_open: bool = False,
+                 extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
@@ -134,7 +135,9 @@ class SimHarness:
         chips' data registers in the other byte order, a driver defect to catch (needs imu). sensors: a
         SensorChannel whose bench end then answers each data read of the emulated chips and
         hears every change of the motor outputs (--sensor-fd; needs imu). i2c_faults: I2CFaults
-        of the emulated chips, each an --i2c-fault (at most 8 with imu_reset_us; needs imu)."""
+        of the emulated chips, each an --i2c-fault (at most 8 with imu_reset_us; needs imu).
+        reset_on_open: each open of the pty resets the AVR, as a Nano's DTR auto-reset does, and
+        a close waits for the next open instead of ending the harness (--reset-on-open)."""
         if imu_reset_chip not in ("both", "gyro", "accel"):
             raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
         if not all(isinstance(fault, I2CFault) for fault in i2c_faults):
@@ -153,6 +156,7 @@ class SimHarness:
         self.imu_swap_bytes = imu_swap_bytes
         self.i2c_faults = tuple(i2c_faults)
         self.sensors = sensors
+        self.reset_on_open = reset_on_open
         self.extra_args = extra_args
         self.proc: subprocess.Popen | None = None
         self.pty_path: Path | None = None
@@ -190,6 +194,8 @@ class SimHarness:
             cmd += ["--i2c-fault", fault.option()]
         if self.sensors is not None:
             cmd += ["--sensor-fd", str(self.sensors.harness_fd)]
+        if self.reset_on_open:
+            cmd.append("--reset-on-open")
         return cmd + list(self.extra_args)
 
     def start(self) -> SimHarness:

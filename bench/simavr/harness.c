@@ -113,6 +113,7 @@ typedef struct options {
 	const char *fault_option; /* the option of the first of them, for "needs --imu" */
 	int sensor_fd;            /* --sensor-fd: the bench's side channel (sensorlink.h), -1 without */
 	int imu_swap_bytes;       /* --imu-swap-bytes: the chips' data registers in the other byte order */
+	int reset_on_open;        /* --reset-on-open: each open of the pty resets the AVR, closes are waited out */
 } options_t;
 
 typedef struct harness {
@@ -127,10 +128,11 @@ typedef struct harness {
 	sensorlink_t sensors;    /* --sensor-fd: the plant's samples in, the motor outputs out */
 	uint64_t uart_bytes_out; /* bytes the firmware has written to UDR0 since the start */
 	int signal_fd;
-	int exit_signal;     /* SIGTERM/SIGINT/SIGHUP received */
-	int dump_requested;  /* SIGUSR1 received */
-	int reset_requested; /* SIGUSR2 received */
-	int out_of_memory;   /* a queue could not grow */
+	int exit_signal;      /* SIGTERM/SIGINT/SIGHUP received */
+	int dump_requested;   /* SIGUSR1 received */
+	int reset_requested;  /* SIGUSR2 received, or (--reset-on-open) the pty opened */
+	uint32_t opens_reset; /* --reset-on-open: the pty opens already answered by a reset */
+	int out_of_memory;    /* a queue could not grow */
 	uint64_t resets;
 	uint64_t next_service_cycle;
 	int64_t idle_debt_ns;                /* emulated time not yet matched by wall-time waiting */
@@ -253,6 +255,8 @@ static const char usage_text[] =
 	"  --sensor-fd FD     with --imu: the inherited stream socket FD is the bench's side channel:\n"
 	"                     each data read of a chip waits for the bench's sample of that instant,\n"
 	"                     and every change of the motor outputs is reported with its cycle\n"
+	"  --reset-on-open    each open of the pty resets the AVR, as a Nano's DTR auto-reset does, and\n"
+	"                     a close waits for the next open (output with no reader is dropped)\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -450,6 +454,8 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		opt->exact_stack = 1;
 	else if (!strcmp(name, "imu-swap-bytes"))
 		opt->imu_swap_bytes = 1;
+	else if (!strcmp(name, "reset-on-open"))
+		opt->reset_on_open = 1;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -478,25 +484,16 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{"firmware", required_argument, 0, 0},
-		{"mcu", required_argument, 0, 0},
-		{"freq", required_argument, 0, 0},
-		{"pty-file", required_argument, 0, 0},
-		{"stats", required_argument, 0, 0},
-		{"step-log", required_argument, 0, 0},
-		{"eeprom", required_argument, 0, 0},
-		{"free-run", no_argument, 0, 0},
-		{"max-cycles", required_argument, 0, 0},
-		{"profile", required_argument, 0, 0},
-		{"exact-stack", no_argument, 0, 0},
-		{"spin-us", required_argument, 0, 0},
-		{"imu", required_argument, 0, 0},
-		{"imu-reset", required_argument, 0, 0},
-		{"sensor-fd", required_argument, 0, 0},
-		{"imu-swap-bytes", no_argument, 0, 0},
-		{"i2c-fault", required_argument, 0, 0},
-		{"help", no_argument, 0, 'h'},
-		{0, 0, 0, 0},
+		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
+		{"sensor-fd", required_argument, 0, 0},  {"imu-swap-bytes", no_argument, 0, 0},
+		{"reset-on-open", no_argument, 0, 0},    {"i2c-fault", required_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
 	};
 	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000, .sensor_fd = -1};
 	int c, index;
@@ -1028,6 +1025,10 @@ static void service(harness_t *h)
 	io_wait(h, 0);
 	wait_for_reader(h);
 	if (!lockstep(h)) feed_uart(h);
+	if (h->opt.reset_on_open && h->link.opens != h->opens_reset) {
+		h->opens_reset = h->link.opens; /* DTR pulsed: the board restarts */
+		h->reset_requested = 1;
+	}
 	if (h->reset_requested) {
 		h->reset_requested = 0;
 		reset_avr(h);
@@ -1199,6 +1200,7 @@ static int setup(harness_t *h)
 	}
 	h->stats.sp_sampled = per_instruction(h);
 	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0) return EXIT_USAGE;
+	h->link.reopenable = h->opt.reset_on_open;
 	return 0;
 }
 

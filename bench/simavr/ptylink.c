@@ -78,14 +78,30 @@ static void update_settled(ptylink_t *link, uint64_t now_ns)
 void ptylink_check_open(ptylink_t *link, uint64_t now_ns)
 {
 	if (!link->slave_open && !link->closed) {
+		if (link->reopenable) bq_clear(&link->to_host); /* a USB bridge with no reader drops it */
 		struct pollfd pfd = {.fd = link->master_fd, .events = 0};
 		int ready = poll(&pfd, 1, 0);
 		if (ready == 0 || (ready == 1 && !(pfd.revents & POLLHUP))) {
 			link->slave_open = link->slave_seen = 1;
 			link->settle_deadline_ns = now_ns + PTYLINK_SETTLE_NS;
+			link->opens++;
 		}
 	}
 	update_settled(link, now_ns);
+}
+
+/* The client closed the slave: the end, or (reopenable) a wait for the next open, queues dropped. */
+static void slave_closed(ptylink_t *link)
+{
+	if (!link->reopenable) {
+		link->closed = 1;
+		return;
+	}
+	link->slave_open = 0;
+	link->settled = 0;
+	link->want_pollout = 0;
+	bq_clear(&link->to_avr);
+	bq_clear(&link->to_host);
 }
 
 int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd)
@@ -123,7 +139,7 @@ static void read_input(ptylink_t *link)
 			continue;
 		}
 		if (n < 0 && errno == EINTR) continue;
-		if (n < 0 && errno == EIO) link->closed = 1; /* the last slave fd was closed */
+		if (n < 0 && errno == EIO) slave_closed(link); /* the last slave fd was closed */
 		return;
 	}
 }
@@ -131,7 +147,7 @@ static void read_input(ptylink_t *link)
 void ptylink_handle(ptylink_t *link, short revents, uint64_t now_ns)
 {
 	if (revents & (POLLIN | POLLPRI)) read_input(link);
-	if ((revents & POLLHUP) && link->slave_seen) link->closed = 1;
+	if ((revents & POLLHUP) && link->slave_seen && link->slave_open) slave_closed(link);
 	if (revents & POLLOUT) link->want_pollout = 0;
 	update_settled(link, now_ns);
 	ptylink_flush(link);
@@ -139,7 +155,7 @@ void ptylink_handle(ptylink_t *link, short revents, uint64_t now_ns)
 
 void ptylink_flush(ptylink_t *link)
 {
-	while (link->settled && !link->closed && bq_len(&link->to_host)) {
+	while (link->settled && link->slave_open && !link->closed && bq_len(&link->to_host)) {
 		size_t len = bq_len(&link->to_host);
 		ssize_t n = write(link->master_fd, bq_peek(&link->to_host),
 				  len < WRITE_CHUNK_BYTES ? len : WRITE_CHUNK_BYTES);
@@ -149,8 +165,8 @@ void ptylink_flush(ptylink_t *link)
 		} else if (n < 0 && errno == EINTR) {
 			continue;
 		} else {
-			if (n < 0 && errno == EIO) link->closed = 1;
 			link->want_pollout = (n < 0 && errno == EAGAIN);
+			if (n < 0 && errno == EIO) slave_closed(link);
 			return;
 		}
 	}

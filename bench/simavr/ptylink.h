@@ -21,6 +21,8 @@ typedef struct ptylink {
 	int slave_open;              /* the slave is open now (no POLLHUP on the master) */
 	int settled;                 /* the client finished opening: output may flow */
 	int closed;                  /* the slave was closed after being opened: time to exit */
+	int reopenable;              /* a close waits for the next open instead (a board behind USB) */
+	uint32_t opens;              /* how many times a client opened the slave */
 	int want_pollout;            /* the last write hit EAGAIN */
 	uint64_t settle_deadline_ns; /* monotonic time at which output flows anyway */
 	uint64_t bytes_to_avr;       /* total bytes read from the master */
