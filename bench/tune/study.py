@@ -292,6 +292,7 @@ class Interrupts:
     def __init__(self):
         self.pending = False
         self.in_ride = False
+        self.trial_id: int | None = None      # the storage's id of the trial this worker runs now
 
     def handler(self, signum, frame) -> None:
         self.pending = True
@@ -314,6 +315,7 @@ def objective(plan: Plan, interrupts: Interrupts | None = None) -> Callable:
     interrupts = interrupts or Interrupts()
 
     def run(trial) -> float:
+        interrupts.trial_id = trial._trial_id     # known without a storage call: for the retry after a Ctrl-C
         trial.set_user_attr("worker", worker_id())
         params = {d.name: d.suggest(trial) for d in plan.space}
         interrupts.check()
@@ -362,14 +364,24 @@ class _StopAfterFailures:
             study.stop()
 
 
-def _retry_interrupted(study, own: set[int]) -> None:
-    """Queue again the trials of this worker that a Ctrl-C failed (optuna marks them FAIL)."""
+def _retry_interrupted(study, storage, trial_id: int | None) -> None:
+    """Queue again the trial a Ctrl-C interrupted: optuna marks it FAIL (or, interrupted in its own
+    bookkeeping, may leave it RUNNING: then it is failed here). A retry that cannot be written is
+    said on stderr: the heartbeat's grace then retries it."""
     from optuna.trial import TrialState
 
-    retry = _retry()
-    for trial in study.get_trials(deepcopy=False, states=(TrialState.FAIL,)):
-        if trial.number in own:
-            retry(study, trial)
+    if trial_id is None:
+        return
+    try:
+        trial = storage.get_trial(trial_id)
+        if trial.state == TrialState.RUNNING:
+            storage.set_trial_state_values(trial_id, TrialState.FAIL)
+            trial = storage.get_trial(trial_id)
+        if trial.state == TrialState.FAIL:
+            _retry()(study, trial)
+    except Exception as error:      # noqa: BLE001 (the worker is on its way out: say it, do not hide it)
+        print(f"bench tune: trial {trial_id} was interrupted and could not be queued again ({error}); it is "
+              f"retried once its heartbeat is {GRACE_BEATS} beats old", file=sys.stderr)
 
 
 def run_worker(plan: Plan, index: int) -> dict:
@@ -394,18 +406,12 @@ def run_worker(plan: Plan, index: int) -> dict:
         if complete_count(study) < plan.trials:
             study.optimize(objective(plan, interrupts), callbacks=[note, stop_at, failures, interrupts.stop_study],
                            catch=(BenchError,), gc_after_trial=False)
-    except KeyboardInterrupt:
-        _retry_interrupted(study, _mine(study) - ran)
+    except KeyboardInterrupt:       # raised only inside the objective (Interrupts): its trial is the one
+        _retry_interrupted(study, storage, interrupts.trial_id)
     if interrupts.pending:
         return {"worker": index, "trials": len(ran), "interrupted": True, "error": None}
     error = failures.last_error if failures.in_a_row >= MAX_FAILURES_IN_A_ROW else None
     return {"worker": index, "trials": len(ran), "interrupted": False, "error": error}
-
-
-def _mine(study) -> set[int]:
-    # the trial the interrupt hit is FAIL by now, but it never reached the callbacks
-    mine = worker_id()
-    return {t.number for t in study.get_trials(deepcopy=False) if t.user_attrs.get("worker") == mine}
 
 
 def _worker_main(plan: Plan, index: int, results) -> None:
@@ -477,6 +483,7 @@ def run_study(plan: Plan, progress: Callable[[Progress], None] | None = None) ->
     if interrupt.is_set():
         _interrupt(workers)
         _collect(workers, results, reports)
+        _retry_left_behind(study, workers)
     interrupted = interrupt.is_set()
     wall_s = time.monotonic() - started
     report = RunReport(wall_s, sum(r["trials"] for r in reports), sorted(reports, key=lambda r: r["worker"]),
@@ -531,6 +538,21 @@ def _collect(workers, results, reports: list[dict], timeout_s: float = 60.0) -> 
         if worker.is_alive():
             worker.kill()
             worker.join()
+
+
+def _retry_left_behind(study, workers) -> None:
+    """After a Ctrl-C, queue again the trials of this run's workers that it failed and that are not
+    queued yet (a worker interrupted inside its own retry leaves its trial so): failed without an
+    error of the bench, and no trial retries them."""
+    from optuna.trial import TrialState
+
+    ours = {f"{socket.gethostname()}:{w.pid}" for w in workers}
+    trials = study.get_trials(deepcopy=False)
+    retried = {t.system_attrs.get("failed_trial") for t in trials}
+    for trial in trials:
+        if (trial.state == TrialState.FAIL and trial.user_attrs.get("worker") in ours
+                and "error" not in trial.user_attrs and trial.number not in retried):
+            _retry()(study, trial)
 
 
 def _interrupt(workers) -> None:

@@ -84,14 +84,15 @@ def test_the_text_report_sets_the_best_beside_the_paper(sim_firmware, tmp_path):
 
 
 def test_two_workers_share_one_study(sim_firmware, tmp_path):
-    out = report(run_tune(tmp_path, sim_firmware, *QUICK, "--trials", "6", "--workers", "2", "--json",
-                            "--no-plots"))
+    # ten trials of two 3 s rides: long enough for the second worker to start on a loaded machine
+    out = report(run_tune(tmp_path, sim_firmware, "--scenarios", "stand", "--seeds", "1,2", "--duration", "3",
+                          "--trials", "10", "--workers", "2", "--json", "--no-plots"))
     trials = trials_of(out["storage"], out["study"])
     done = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     workers = {t.user_attrs["worker"] for t in done}
     assert len(workers) == 2, f"the trials were not shared by two workers: {workers}"
-    # a worker that began a trial before the sixth completed finishes it: at most one more
-    assert 6 <= len(done) <= 7 and out["trials"]["this_run"] == len(done), f"{out['trials']}"
+    # a worker that began a trial before the tenth completed finishes it: at most one more
+    assert 10 <= len(done) <= 11 and out["trials"]["this_run"] == len(done), f"{out['trials']}"
 
 
 def test_another_set_up_under_the_same_study_name_is_refused(sim_firmware, tmp_path):
@@ -110,7 +111,8 @@ def test_ctrl_c_keeps_the_study_and_the_same_command_finishes_it(sim_firmware, t
     wait_for(lambda: any(t.state == optuna.trial.TrialState.RUNNING for t in study_trials(tmp_path, "stopped")),
              60.0, "a trial running")
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+    _, interrupted_err = proc.communicate(timeout=60)
+    err = interrupted_err
     assert proc.returncode == 130, f"exit {proc.returncode} after Ctrl-C:\n{err[-2000:]}"
     assert "run the same command again to resume" in err, err[-2000:]
     interrupted = [t for t in study_trials(tmp_path, "stopped") if t.state == optuna.trial.TrialState.FAIL]
@@ -121,7 +123,8 @@ def test_ctrl_c_keeps_the_study_and_the_same_command_finishes_it(sim_firmware, t
     retries = [t for t in trials if t.system_attrs.get("failed_trial") == interrupted[0].number]
     assert len(retries) == 1 and retries[0].state == optuna.trial.TrialState.COMPLETE, (
         f"the interrupted trial {interrupted[0].number} was not ridden again: "
-        f"{[(t.number, t.state.name, t.system_attrs) for t in trials]}")
+        f"{[(t.number, t.state.name, t.system_attrs) for t in trials]}; the interrupted run said:\n"
+        f"{interrupted_err[-2000:]}")
     assert retries[0].params == interrupted[0].params, "the retry rode other parameters"
     assert out["trials"]["complete"] == 4, f"{out['trials']}"
 
