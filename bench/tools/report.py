@@ -110,8 +110,8 @@ def _ride(out: Path, name: str, scenario: str, duration_s: float, params: dict, 
     return run_ride(spec).summary, tlog
 
 
-def _series(out: Path, tlog: Path, kind: str, label: str) -> Series:
-    t_s, y = recorded(tlog)[kind]
+def _series(out: Path, tlog: Path, data: dict, kind: str, label: str) -> Series:
+    t_s, y = data[kind]
     return Series(label, kind, str(tlog.relative_to(out)), t_s, y)
 
 
@@ -123,9 +123,8 @@ def convergence_row(series: Series) -> dict:
             "settled within 0.5° (s)": fig.settle_s, "final (°)": fig.final_deg}
 
 
-def _spread_deg(tlog: Path, kind: str) -> float:
-    """The spread of `kind` (estimate or accel) about the truth after WARMUP_S, from the recording."""
-    data = recorded(tlog)
+def _spread_deg(data: dict, kind: str) -> float:
+    """The spread of `kind` (estimate or accel) about the truth after WARMUP_S, from recorded() data."""
     truth = dict(zip(*data["truth"]))
     errors = [v - truth[t] for t, v in zip(*data[kind]) if t >= WARMUP_S and t in truth]
     return statistics.pstdev(errors) if len(errors) > 1 else math.nan
@@ -141,6 +140,7 @@ class Experiments:
         self.rides_done = 0
         self.total = self.RIDES
         self.summaries: dict[str, object] = {}
+        self._recorded: dict[Path, dict] = {}       # each recording read once, several figures use it
 
     RIDES = 15      # fig4 2, fig5 3, fig6 3, fig7 3, fig8 2, noise 2 (FILTER 0, the EnKF's plain draws)
 
@@ -153,20 +153,30 @@ class Experiments:
         self.rides_done += 1
         return tlog
 
+    def series(self, tlog: Path, kind: str, label: str) -> Series:
+        """One series of a ride's recording (read once per report)."""
+        return _series(self.out, tlog, self.recorded(tlog), kind, label)
+
+    def recorded(self, tlog: Path) -> dict:
+        """recorded(tlog), read once per report."""
+        if tlog not in self._recorded:
+            self._recorded[tlog] = recorded(tlog)
+        return self._recorded[tlog]
+
     def fig4(self) -> Source:
         off = self.ride("fig4-filter-off", "tilt_forward", FIG4_S, {**PAPER, "FILTER": 0})
         on = self.ride("fig4-filter-on", "tilt_forward", FIG4_S, {**PAPER, "FILTER": 1})
         return Source("fig4", "Figure 4: the paper's controller from a 5° tilt, without and with the filter",
                       "time (s)", "PWM, left motor (-255..255)",
-                      [_series(self.out, off, "pwm", "filter off (FILTER 0)"),
-                       _series(self.out, on, "pwm", "the paper's filter (FILTER 1)")])
+                      [self.series(off, "pwm", "filter off (FILTER 0)"),
+                       self.series(on, "pwm", "the paper's filter (FILTER 1)")])
 
     def _stand(self, name: str, title: str, cases: list[tuple[str, dict]]) -> Source:
         tlogs = [(label, self.ride(f"{name}-{i}", "stand", STAND_S, {**STAND, **params}))
                  for i, (label, params) in enumerate(cases)]
-        series = [_series(self.out, tlogs[0][1], "truth", "truth (5° stand)"),
-                  _series(self.out, tlogs[0][1], "accel", "accelerometer angle")]
-        estimates = [_series(self.out, tlog, "estimate", label) for label, tlog in tlogs]
+        series = [self.series(tlogs[0][1], "truth", "truth (5° stand)"),
+                  self.series(tlogs[0][1], "accel", "accelerometer angle")]
+        estimates = [self.series(tlog, "estimate", label) for label, tlog in tlogs]
         return Source(name, title, "time (s)", "pitch (°)", series + estimates,
                       table=[convergence_row(e) for e in estimates])
 
@@ -188,8 +198,8 @@ class Experiments:
         default = self.ride("fig8-default", "default", FIG8_S, {})
         return Source("fig8", "Figure 8: the PID's response from a 5° tilt and a push at 3 s (true pitch)",
                       "time (s)", "pitch (°)",
-                      [_series(self.out, paper, "truth", "the paper's PID, no speed hold"),
-                       _series(self.out, default, "truth", "the firmware's default (speed hold)")])
+                      [self.series(paper, "truth", "the paper's PID, no speed hold"),
+                       self.series(default, "truth", "the firmware's default (speed hold)")])
 
     def noise(self) -> Source:
         cases = [("FILTER 1, the paper's filter", "fig5-0"), ("FILTER 3, textbook KF", "fig5-2"),
@@ -199,8 +209,8 @@ class Experiments:
         plain = self.ride("noise-enkf-plain", "stand", STAND_S, {**STAND, "FILTER": 2, "ENKF_N": 16, "ENKF_NOISE": 1})
         tlogs["FILTER 2, EnKF N=16, plain draws"] = plain
         bars = [Bar("accelerometer alone (FILTER 0)", str(accel_tlog.relative_to(self.out)),
-                    _spread_deg(accel_tlog, "estimate"))]
-        bars += [Bar(label, str(t.relative_to(self.out)), _spread_deg(t, "estimate"))
+                    _spread_deg(self.recorded(accel_tlog), "estimate"))]
+        bars += [Bar(label, str(t.relative_to(self.out)), _spread_deg(self.recorded(t), "estimate"))
                  for label, t in tlogs.items()]
         bound = self.summaries["fig5-0"].est_bound_deg
         return Source("noise", "The title claim: the error spread on the filter bench after 3 s (5° stand)",

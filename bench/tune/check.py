@@ -9,10 +9,9 @@ from __future__ import annotations
 import multiprocessing
 from dataclasses import dataclass
 
-from bench.hil.filter_bench import MOTORS_OFF
 from bench.hil.ride import RideSpec, run_ride
 from bench.hil.scenario import list_scenarios, load_scenario
-from bench.tune.evaluate import TuneSetup
+from bench.tune.evaluate import TuneSetup, ride_overrides
 
 
 @dataclass(frozen=True)
@@ -39,11 +38,8 @@ def check_scenarios() -> tuple[str, ...]:
 
 def _ride(job: tuple) -> CheckRide:
     label, setup, params, robot, scenario, seed = job
-    overrides = {**setup.base, **params}
-    if setup.what == "filter" and load_scenario(scenario).contact == "stand":
-        overrides = {**overrides, **MOTORS_OFF}
     ride = run_ride(RideSpec(firmware=setup.firmware, robot=robot, scenario=scenario, seed=seed,
-                             overrides=overrides, spin_s=0.0))
+                             overrides=ride_overrides(setup, params, scenario), spin_s=0.0))
     summary = ride.summary
     return CheckRide(label, robot, scenario, seed, None if summary.balanced else summary.fell_at_s,
                      summary.max_abs_pitch_deg)

@@ -48,10 +48,21 @@ class Evaluation:
         return {"spread": self.spread, "per_seed": {str(k): v for k, v in self.per_seed.items()}, "rides": self.rides}
 
 
+def on_filter_bench(setup: TuneSetup, scenario: str) -> bool:
+    """Whether filter tuning rides this scenario as the paper's filter bench (on the stand, motors off)."""
+    return setup.what == "filter" and load_scenario(scenario).contact == "stand"
+
+
+def ride_overrides(setup: TuneSetup, params: dict[str, float], scenario: str) -> dict[str, float]:
+    """The parameters a ride of the candidate sets: the set-up's, the motors off on the filter bench,
+    the candidate's."""
+    return {**setup.base, **(MOTORS_OFF if on_filter_bench(setup, scenario) else {}), **params}
+
+
 def ride_one(setup: TuneSetup, params: dict[str, float], robot: str, scenario: str, seed: int) -> RideCost:
     """One ride of the candidate, costed."""
-    on_bench = setup.what == "filter" and load_scenario(scenario).contact == "stand"
-    overrides = {**setup.base, **(MOTORS_OFF if on_bench else {}), **params}
+    on_bench = on_filter_bench(setup, scenario)
+    overrides = ride_overrides(setup, params, scenario)
     spec = RideSpec(firmware=setup.firmware, robot=robot, scenario=scenario, seed=seed,
                     duration_s=setup.duration_s, overrides=overrides, spin_s=setup.spin_s)
     ride = run_ride(spec)

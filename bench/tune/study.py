@@ -30,7 +30,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.errors import BenchError
@@ -218,8 +218,8 @@ def open_study(plan: Plan, storage=None, sampler=None, warn: bool = False):
         return study
     study.set_user_attr("setup", plan.identity())
     study.set_user_attr("firmware_sha256", firmware_sha256(plan.setup.firmware))
-    study.set_user_attr("reference_params", reference_params(plan.names, plan.space))
     paper = reference_params(plan.names, plan.space)
+    study.set_user_attr("reference_params", paper)
     study.enqueue_trial(paper, user_attrs={"reference": REFERENCE})
     defaults = default_params(plan.names, plan.space)
     if defaults != paper:       # the firmware's defaults: a second baseline, and a good start for the sampler
@@ -280,9 +280,9 @@ def make_sampler(name: str, seed: int | None):
 
 # -- the trials --------------------------------------------------------------------------------------------------
 
-def worker_id() -> str:
-    """host:pid, kept with each trial."""
-    return f"{socket.gethostname()}:{os.getpid()}"
+def worker_id(pid: int | None = None) -> str:
+    """host:pid of this process (or of pid on this host), kept with each trial."""
+    return f"{socket.gethostname()}:{os.getpid() if pid is None else pid}"
 
 
 class Interrupts:
@@ -546,7 +546,7 @@ def _retry_left_behind(study, workers) -> None:
     error of the bench, and no trial retries them."""
     from optuna.trial import TrialState
 
-    ours = {f"{socket.gethostname()}:{w.pid}" for w in workers}
+    ours = {worker_id(w.pid) for w in workers}
     trials = study.get_trials(deepcopy=False)
     retried = {t.system_attrs.get("failed_trial") for t in trials}
     for trial in trials:
@@ -668,14 +668,3 @@ def outcome(plan: Plan, study=None) -> Outcome:
                    failed=sum(t.state == TrialState.FAIL for t in trials),
                    retried=sum("failed_trial" in t.system_attrs for t in trials),
                    running=sum(t.state == TrialState.RUNNING for t in trials))
-
-
-def with_firmware(setup: TuneSetup, elf: Path) -> TuneSetup:
-    """The set-up riding `elf` (built once by the bench, not by every worker)."""
-    return replace(setup, firmware=Path(elf))
-
-
-def plan_summary(plan: Plan) -> dict:
-    """The plan as JSON values (for messages and tests)."""
-    return {"study": plan.study_name(), "storage": plan.storage_url(), "space": [asdict(d) for d in plan.space],
-            "trials": plan.trials, "workers": plan.workers, "sampler": plan.sampler}
