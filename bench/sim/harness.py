@@ -33,6 +33,14 @@ START_TIMEOUT_S = 10.0
 STOP_TIMEOUT_S = 2.0
 EXIT_WAIT_S = 1.0        # after its output closed: the harness exiting, for its stderr
 SIMAVR_HEADER = Path("/usr/include/simavr/sim_avr.h")   # from libsimavr-dev: the harness builds against it
+# optiboot 4.4, the Nano's bootloader, built by `make -C bench/simavr optiboot` from the source
+# in Debian's arduino-core-avr: the package's own optiboot_atmega328.hex is 532 bytes, which fit
+# neither the 512-byte boot section nor the flash (the harness refuses it).
+DEBIAN_OPTIBOOT_DIR = Path("/usr/share/arduino/hardware/arduino/avr/bootloaders/optiboot")
+OPTIBOOT_HEX = HARNESS_DIR / "build" / "optiboot_atmega328.hex"
+FT232R_OUTPUT_HOLD = (62, 16.0)   # the Nano's USB-serial bridge: 62 bytes or 16 ms (its latency timer)
+HOLD_MAX_BYTES = 65536
+HOLD_MAX_MS = 60000.0
 I2C_FAULT_KINDS = ("stuck", "nack", "bus_low", "dip")
 I2C_FAULT_CHIPS = ("gyro", "accel", "both")
 
@@ -108,6 +116,29 @@ def build_harness() -> Path:
     return HARNESS_BIN
 
 
+def build_optiboot() -> Path:
+    """Build the Nano's bootloader (optiboot 4.4 from Debian's arduino-core-avr source) when
+    missing or stale and return its Intel HEX, OPTIBOOT_HEX."""
+    if not (DEBIAN_OPTIBOOT_DIR / "optiboot.c").is_file():
+        raise HarnessError(f"optiboot's source is not in {DEBIAN_OPTIBOOT_DIR}: apt-get install arduino-core-avr")
+    _run_make(["-C", str(HARNESS_DIR), "optiboot"], "optiboot", HarnessError, "see make -C bench/simavr optiboot")
+    return OPTIBOOT_HEX
+
+
+def _output_hold_option(output_hold: tuple[int, float]) -> str:
+    """Checks output_hold (bytes, ms) and returns the harness's --output-hold value."""
+    try:
+        count, ms = output_hold
+    except (TypeError, ValueError):
+        raise ValueError(
+            f"output_hold must be (bytes, ms), such as {FT232R_OUTPUT_HOLD}, not {output_hold!r}") from None
+    if not isinstance(count, int) or isinstance(count, bool) or not 1 <= count <= HOLD_MAX_BYTES:
+        raise ValueError(f"output_hold bytes must be a whole number from 1 to {HOLD_MAX_BYTES}, not {count!r}")
+    if isinstance(ms, bool) or not isinstance(ms, (int, float)) or not 0 < ms <= HOLD_MAX_MS:
+        raise ValueError(f"output_hold ms must be above 0 and at most {HOLD_MAX_MS:.0f}, not {ms!r}")
+    return f"{count},{float(ms):g}"
+
+
 def _die_with_parent() -> None:
     """In the child: get SIGTERM when the bench dies, so no harness outlives it."""
     libc = ctypes.CDLL("libc.so.6", use_errno=True)
@@ -116,15 +147,17 @@ def _die_with_parent() -> None:
 
 
 class SimHarness:
-    """One simavr instance running one ELF, with its own pty, stats file and optional EEPROM file."""
+    """One simavr instance running one ELF (or a bootloader and what is flashed through it), with
+    its own pty, stats file and optional EEPROM file."""
 
-    def __init__(self, elf: Path, *, eeprom: Path | None = None, free_run: bool = False,
+    def __init__(self, elf: Path | None, *, eeprom: Path | None = None, free_run: bool = False,
                  step_log: bool = False, exact_stack: bool = False, spin_s: float = 0.0,
                  imu: tuple[int, int, int, int, int, int] | None = None,
                  imu_reset_us: int | None = None, imu_reset_chip: str = "both",
                  imu_swap_bytes: bool = False, sensors: SensorChannel | None = None,
                  i2c_faults: Sequence[I2CFault] = (), reset_on_open: bool = False,
-                 extra_args: tuple[str, ...] = ()):
+                 bootloader: Path | None = None, output_hold: tuple[int, float] | None = None,
+                 usb_sysfs: Path | None = None, extra_args: tuple[str, ...] = ()):
         """exact_stack: one instruction per simavr call, so the stats' min_sp is the true
         stack high-water (about 1.4x slower; without it min_sp is None). spin_s: in lockstep,
         poll for the next sample this long before blocking (faster replies, a busy core).
@@ -137,14 +170,28 @@ class SimHarness:
         hears every change of the motor outputs (--sensor-fd; needs imu). i2c_faults: I2CFaults
         of the emulated chips, each an --i2c-fault (at most 8 with imu_reset_us; needs imu).
         reset_on_open: each open of the pty resets the AVR, as a Nano's DTR auto-reset does, and
-        a close waits for the next open instead of ending the harness (--reset-on-open)."""
+        a close waits for the next open instead of ending the harness (--reset-on-open).
+        bootloader: an Intel HEX bootloader (OPTIBOOT_HEX: a Nano's) in the flash, started at every
+        reset (--bootloader): `avrdude -c arduino` can then flash the pty; elf is then the
+        application already flashed, or None for an erased one. output_hold: (bytes, ms), the
+        AVR's output held as an FTDI bridge holds it (FT232R_OUTPUT_HOLD) until that many bytes
+        or ms of wall time (--output-hold). usb_sysfs: a folder where the harness emulates the
+        ftdi_sio driver's latency_timer file, which sets the hold's ms (--usb-sysfs; needs
+        output_hold; see latency_timer_path)."""
         if imu_reset_chip not in ("both", "gyro", "accel"):
             raise ValueError(f"imu_reset_chip must be 'both', 'gyro' or 'accel', not {imu_reset_chip!r}")
         if not all(isinstance(fault, I2CFault) for fault in i2c_faults):
             raise ValueError(f"i2c_faults must be I2CFault values, not {list(i2c_faults)!r}")
         if i2c_faults and imu is None:
             raise ValueError("i2c_faults needs imu: there are no emulated chips on the bus to fault")
-        self.elf = Path(elf)
+        if elf is None and bootloader is None:
+            raise ValueError("SimHarness needs an elf to run, or a bootloader (a chip with only its bootloader)")
+        if usb_sysfs is not None and output_hold is None:
+            raise ValueError("usb_sysfs needs output_hold: the latency_timer it emulates sets the hold's ms")
+        self.output_hold = None if output_hold is None else _output_hold_option(output_hold)
+        self.elf = None if elf is None else Path(elf)
+        self.bootloader = None if bootloader is None else Path(bootloader)
+        self.usb_sysfs = None if usb_sysfs is None else Path(usb_sysfs)
         self.exact_stack = exact_stack
         self.spin_s = spin_s
         self.eeprom = Path(eeprom) if eeprom else None
@@ -172,8 +219,23 @@ class SimHarness:
         """The per-step log (with step_log=True); it lives in a temporary folder: read it before stop()."""
         return Path(self._workdir.name) / "steps.log"
 
+    @property
+    def latency_timer_path(self) -> Path:
+        """With usb_sysfs, once started: the emulated ftdi_sio attribute; write "1" for 1 ms."""
+        if self.usb_sysfs is None or self.pty_path is None:
+            raise HarnessError("latency_timer_path needs usb_sysfs and a started harness")
+        return self.usb_sysfs / "bus" / "usb-serial" / "devices" / self.pty_path.name / "latency_timer"
+
     def _command(self) -> list[str]:
-        cmd = [str(HARNESS_BIN), "--firmware", str(self.elf), "--stats", str(self.stats_path)]
+        cmd = [str(HARNESS_BIN), "--stats", str(self.stats_path)]
+        if self.elf is not None:
+            cmd += ["--firmware", str(self.elf)]
+        if self.bootloader is not None:
+            cmd += ["--bootloader", str(self.bootloader)]
+        if self.output_hold is not None:
+            cmd += ["--output-hold", self.output_hold]
+        if self.usb_sysfs is not None:
+            cmd += ["--usb-sysfs", str(self.usb_sysfs)]
         if self.eeprom:
             cmd += ["--eeprom", str(self.eeprom)]
         if self.free_run:
@@ -200,8 +262,12 @@ class SimHarness:
 
     def start(self) -> SimHarness:
         """Start the harness and wait until it reports its pty."""
-        if not self.elf.is_file():
+        if self.elf is not None and not self.elf.is_file():
             raise FirmwareBuildError(f"firmware ELF {self.elf} not found: build it with make -C firmware")
+        if self.bootloader == OPTIBOOT_HEX:
+            build_optiboot()
+        elif self.bootloader is not None and not self.bootloader.is_file():
+            raise HarnessError(f"bootloader {self.bootloader} not found (OPTIBOOT_HEX is a Nano's)")
         build_harness()
         self._workdir = tempfile.TemporaryDirectory(prefix="balancebot-sim-")
         inherited = () if self.sensors is None else (self.sensors.harness_fd,)
@@ -238,7 +304,8 @@ class SimHarness:
                 break
         err = self._stderr_tail()
         raise HarnessError(
-            f"simavr harness did not start for {self.elf}: {err or f'no pty within {START_TIMEOUT_S:.0f} s'}"
+            f"simavr harness did not start for {self.elf or self.bootloader}: "
+            f"{err or f'no pty within {START_TIMEOUT_S:.0f} s'}"
         )
 
     def _stderr_tail(self) -> str:

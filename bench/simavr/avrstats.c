@@ -91,13 +91,13 @@ int stats_write_json(const avrstats_t *st, const avrstats_extra_t *extra, const 
 		"\"last_step_cycles\": %llu, \"max_step_busy_cycles\": %llu, "
 		"\"last_step_busy_cycles\": %llu, \"sleep_cycles\": %llu, \"min_sp\": %s, \"stack_bytes_max\": %s, "
 		"\"wall_s\": %.6f, \"emulated_mhz\": %.3f, \"bytes_to_host\": %llu, "
-		"\"bytes_to_avr\": %llu, \"resets\": %llu, \"motor_duty_max\": %u}\n",
+		"\"bytes_to_avr\": %llu, \"resets\": %llu, \"watchdog_resets\": %llu, \"motor_duty_max\": %u}\n",
 		(unsigned long long)extra->cycles, (unsigned long long)st->steps,
 		(unsigned long long)st->max_step_cycles, (unsigned long long)st->last_step_cycles,
 		(unsigned long long)st->max_step_busy_cycles, (unsigned long long)st->last_step_busy_cycles,
 		(unsigned long long)st->sleep_cycles, min_sp, stack_bytes, wall_s, mhz,
 		(unsigned long long)extra->bytes_to_host, (unsigned long long)extra->bytes_to_avr,
-		(unsigned long long)extra->resets, extra->motor_duty_max);
+		(unsigned long long)extra->resets, (unsigned long long)extra->watchdog_resets, extra->motor_duty_max);
 	return atomic_write_file(path, json, (size_t)len);
 }
 

@@ -30,12 +30,13 @@ typedef struct avrstats {
 
 /* Extra figures the harness owns, copied into the JSON report. */
 typedef struct avrstats_extra {
-	uint64_t cycles;         /* emulated cycles so far */
-	uint64_t now_ns;         /* monotonic time of the report */
-	uint64_t bytes_to_host;  /* AVR -> pty bytes delivered */
-	uint64_t bytes_to_avr;   /* pty -> AVR bytes received */
-	uint64_t resets;         /* SIGUSR2 resets so far */
-	unsigned motor_duty_max; /* largest motor PWM duty (0..255) seen on the board's pins */
+	uint64_t cycles;          /* emulated cycles so far */
+	uint64_t now_ns;          /* monotonic time of the report */
+	uint64_t bytes_to_host;   /* AVR -> pty bytes delivered */
+	uint64_t bytes_to_avr;    /* pty -> AVR bytes received */
+	uint64_t resets;          /* external resets so far (SIGUSR2, --reset-on-open) */
+	uint64_t watchdog_resets; /* resets by the AVR's own watchdog so far */
+	unsigned motor_duty_max;  /* largest motor PWM duty (0..255) seen on the board's pins */
 } avrstats_extra_t;
 
 /* Initialises the counters; step_log_path may be NULL; returns 0 or -1 (message on stderr). */

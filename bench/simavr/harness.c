@@ -31,9 +31,11 @@
 
 #include "atomicfile.h"
 #include "avrstats.h"
+#include "ihex.h"
 #include "imu_i2c.h"
 #include "sensorlink.h"
 #include "ptylink.h"
+#include "usbsysfs.h"
 
 #define PROG "balancebot-simavr"
 
@@ -84,6 +86,9 @@ enum exit_code {
 #define PIN_RIGHT_DIR 0x01
 /* Cycles after a motor register write at which the outputs are read (see motor_changing). */
 #define MOTOR_SETTLE_CYCLES 4
+/* --output-hold: the largest chunk and the longest hold it takes. */
+#define HOLD_MAX_BYTES 65536u
+#define HOLD_MAX_MS    60000.0
 
 /* One --i2c-fault (or --imu-reset, a dip) as given, in AVR microseconds. */
 typedef struct i2c_fault_option {
@@ -114,6 +119,10 @@ typedef struct options {
 	int sensor_fd;            /* --sensor-fd: the bench's side channel (sensorlink.h), -1 without */
 	int imu_swap_bytes;       /* --imu-swap-bytes: the chips' data registers in the other byte order */
 	int reset_on_open;        /* --reset-on-open: each open of the pty resets the AVR, closes are waited out */
+	const char *bootloader;   /* --bootloader HEX: in the flash at its own addresses, run at every reset */
+	uint32_t hold_bytes;      /* --output-hold BYTES,MS: the USB-serial bridge's buffer (0: no hold) */
+	double hold_ms;           /* ... and its latency timer, wall-clock ms */
+	const char *usb_sysfs;    /* --usb-sysfs DIR: the driver's latency_timer attribute under DIR */
 } options_t;
 
 typedef struct harness {
@@ -142,6 +151,12 @@ typedef struct harness {
 	int lockstep_silent;                 /* the bench outwaited the lockstep grace: time runs on */
 	uint64_t *profile_cycles;            /* --profile: awake cycles per flash word (NULL when off) */
 	unsigned frame_left;                 /* output bytes until the MAVLink v2 frame being sent ends (0: none) */
+	uint32_t app_end;                    /* one past the application's last flash byte from the ELF (0: none) */
+	avr_flashaddr_t boot_start;          /* --bootloader: its lowest address, the reset vector (BOOTRST) */
+	avr_run_t core_run;                  /* avr->run as set up: simavr's watchdog swaps it to reset the AVR */
+	uint64_t watchdog_resets;            /* resets by the AVR's watchdog */
+	usbsysfs_t usb_sysfs;                /* --usb-sysfs: the emulated latency_timer file */
+	uint32_t sysfs_opens;                /* the pty opens the latency_timer file was re-read for */
 } harness_t;
 
 enum { WOKE_INPUT = 1, WOKE_SIGNAL = 2 };
@@ -228,8 +243,12 @@ static void log_to_stderr(avr_t *avr, const int level, const char *format, va_li
 
 static const char usage_text[] =
 	"usage: " PROG " --firmware ELF [options]\n"
+	"       " PROG " --bootloader HEX [--firmware ELF] [options]\n"
 	"Runs an AVR ELF in simavr with UART0 on a new pty, announced on stdout as \"pty /dev/pts/N\".\n"
-	"  --firmware ELF     AVR ELF to run (required)\n"
+	"  --firmware ELF     AVR ELF to run (required without --bootloader)\n"
+	"  --bootloader HEX   load an Intel HEX bootloader at its own addresses and start there at every\n"
+	"                     reset (the BOOTRST fuse); --firmware is then the application already in\n"
+	"                     the flash, and without it the application flash is erased\n"
 	"  --mcu NAME         simavr core (default atmega328p)\n"
 	"  --freq HZ          clock (default 16000000)\n"
 	"  --pty-file PATH    also write the slave path into PATH (atomically)\n"
@@ -257,6 +276,12 @@ static const char usage_text[] =
 	"                     and every change of the motor outputs is reported with its cycle\n"
 	"  --reset-on-open    each open of the pty resets the AVR, as a Nano's DTR auto-reset does, and\n"
 	"                     a close waits for the next open (output with no reader is dropped)\n"
+	"  --output-hold BYTES,MS  hold the AVR's output as an FTDI USB-serial bridge does: it reaches\n"
+	"                     the pty when BYTES are held (those go) or MS ms of wall time after the\n"
+	"                     oldest held byte (all go); the FT232R's defaults are 62,16\n"
+	"  --usb-sysfs DIR    with --output-hold: create DIR/bus/usb-serial/devices/N/latency_timer\n"
+	"                     (N: the pty's number) holding MS; a value 1..255 written into it is the\n"
+	"                     new MS, as with the ftdi_sio driver\n"
 	"  --help             this text\n"
 	"Signals: TERM/INT/HUP exit, USR1 writes --stats and flushes --step-log, USR2 resets the AVR.\n"
 	"Exit: 0 ok, 1 runtime I/O error, 2 usage/firmware error, 3 firmware crashed,\n"
@@ -334,6 +359,23 @@ static int next_field(const char **text, char *out, size_t size)
 	memcpy(out, *text, length);
 	out[length] = '\0';
 	*text = comma ? comma + 1 : NULL;
+	return 0;
+}
+
+/* Parses --output-hold BYTES,MS: a chunk of 1..65536 bytes and a hold of up to 60 s. */
+static int parse_output_hold(const char *text, options_t *opt)
+{
+	char bytes[16], ms[32];
+	uint64_t count;
+	if (next_field(&text, bytes, sizeof(bytes)) < 0 || next_field(&text, ms, sizeof(ms)) < 0 || text ||
+	    parse_u64(bytes, &count) < 0 || count == 0 || count > HOLD_MAX_BYTES)
+		return -1;
+	char *end;
+	errno = 0;
+	double value = strtod(ms, &end);
+	if (errno || end == ms || *end || !(value > 0.0 && value <= HOLD_MAX_MS)) return -1;
+	opt->hold_bytes = (uint32_t)count;
+	opt->hold_ms = value;
 	return 0;
 }
 
@@ -456,6 +498,10 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		opt->imu_swap_bytes = 1;
 	else if (!strcmp(name, "reset-on-open"))
 		opt->reset_on_open = 1;
+	else if (!strcmp(name, "bootloader"))
+		opt->bootloader = value;
+	else if (!strcmp(name, "usb-sysfs"))
+		opt->usb_sysfs = value;
 	else if (!strcmp(name, "freq") && parse_freq(value, &opt->freq_hz) < 0) {
 		report("--freq wants a clock in Hz such as 16000000, not '%s'", value);
 		return -1;
@@ -469,6 +515,11 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 		report("--imu wants six raw counts AX,AY,AZ,GX,GY,GZ from -32768 to 32767 "
 		       "such as 0,0,256,0,0,0, not '%s'",
 		       value);
+		return -1;
+	} else if (!strcmp(name, "output-hold") && parse_output_hold(value, opt) < 0) {
+		report("--output-hold wants BYTES,MS: a chunk of 1..%u bytes and a hold of up to %.0f ms, "
+		       "such as 62,16 (an FT232R), not '%s'",
+		       HOLD_MAX_BYTES, HOLD_MAX_MS, value);
 		return -1;
 	} else if (!strcmp(name, "sensor-fd") && parse_fd(value, &opt->sensor_fd) < 0) {
 		report("--sensor-fd wants an open file descriptor number such as 3, not '%s'", value);
@@ -484,16 +535,29 @@ static int apply_option(options_t *opt, const char *name, const char *value)
 static int parse_options(int argc, char **argv, options_t *opt)
 {
 	static const struct option longopts[] = {
-		{"firmware", required_argument, 0, 0},   {"mcu", required_argument, 0, 0},
-		{"freq", required_argument, 0, 0},       {"pty-file", required_argument, 0, 0},
-		{"stats", required_argument, 0, 0},      {"step-log", required_argument, 0, 0},
-		{"eeprom", required_argument, 0, 0},     {"free-run", no_argument, 0, 0},
-		{"max-cycles", required_argument, 0, 0}, {"profile", required_argument, 0, 0},
-		{"exact-stack", no_argument, 0, 0},      {"spin-us", required_argument, 0, 0},
-		{"imu", required_argument, 0, 0},        {"imu-reset", required_argument, 0, 0},
-		{"sensor-fd", required_argument, 0, 0},  {"imu-swap-bytes", no_argument, 0, 0},
-		{"reset-on-open", no_argument, 0, 0},    {"i2c-fault", required_argument, 0, 0},
-		{"help", no_argument, 0, 'h'},           {0, 0, 0, 0},
+		{"firmware", required_argument, 0, 0},
+		{"mcu", required_argument, 0, 0},
+		{"freq", required_argument, 0, 0},
+		{"pty-file", required_argument, 0, 0},
+		{"stats", required_argument, 0, 0},
+		{"step-log", required_argument, 0, 0},
+		{"eeprom", required_argument, 0, 0},
+		{"free-run", no_argument, 0, 0},
+		{"max-cycles", required_argument, 0, 0},
+		{"profile", required_argument, 0, 0},
+		{"exact-stack", no_argument, 0, 0},
+		{"spin-us", required_argument, 0, 0},
+		{"imu", required_argument, 0, 0},
+		{"imu-reset", required_argument, 0, 0},
+		{"sensor-fd", required_argument, 0, 0},
+		{"imu-swap-bytes", no_argument, 0, 0},
+		{"reset-on-open", no_argument, 0, 0},
+		{"i2c-fault", required_argument, 0, 0},
+		{"bootloader", required_argument, 0, 0},
+		{"output-hold", required_argument, 0, 0},
+		{"usb-sysfs", required_argument, 0, 0},
+		{"help", no_argument, 0, 'h'},
+		{0, 0, 0, 0},
 	};
 	*opt = (options_t){.mcu = "atmega328p", .freq_hz = 16000000, .sensor_fd = -1};
 	int c, index;
@@ -513,8 +577,12 @@ static int parse_options(int argc, char **argv, options_t *opt)
 		report("unexpected argument '%s' (the firmware goes after --firmware)", argv[optind]);
 		return EXIT_USAGE;
 	}
-	if (!opt->firmware) {
-		report("--firmware ELF is required (see --help)");
+	if (!opt->firmware && !opt->bootloader) {
+		report("--firmware ELF is required (or --bootloader HEX; see --help)");
+		return EXIT_USAGE;
+	}
+	if (opt->usb_sysfs && !opt->hold_bytes) {
+		report("--usb-sysfs needs --output-hold: the latency_timer it emulates sets the hold's MS");
 		return EXIT_USAGE;
 	}
 	return -1;
@@ -545,17 +613,28 @@ static int check_avr_elf(const char *path)
 	return 0;
 }
 
-/* Reads the ELF and loads it into a new AVR core; returns the core or NULL (reported). */
-static avr_t *load_firmware(const options_t *opt)
+/* Makes a powered-on core with an erased flash (simavr sets PORF); returns it or NULL (reported). */
+static avr_t *make_core(const char *mcu)
 {
-	static elf_firmware_t firmware;
-	if (check_avr_elf(opt->firmware) < 0 || elf_read_firmware(opt->firmware, &firmware) != 0) return NULL;
-	avr_t *avr = avr_make_mcu_by_name(opt->mcu);
+	avr_t *avr = avr_make_mcu_by_name(mcu);
 	if (!avr) {
-		report("simavr has no core named '%s' (try --mcu atmega328p)", opt->mcu);
+		report("simavr has no core named '%s' (try --mcu atmega328p)", mcu);
 		return NULL;
 	}
 	avr_init(avr);
+	return avr;
+}
+
+/* Reads the ELF (--firmware, if given) into a new AVR core; returns the core or NULL (reported),
+ * and in *app_end one past the application's last flash byte (0 without an ELF). */
+static avr_t *load_firmware(const options_t *opt, uint32_t *app_end)
+{
+	static elf_firmware_t firmware;
+	*app_end = 0;
+	if (opt->firmware && (check_avr_elf(opt->firmware) < 0 || elf_read_firmware(opt->firmware, &firmware) != 0))
+		return NULL;
+	avr_t *avr = make_core(opt->mcu);
+	if (!avr || !opt->firmware) return avr;
 	if (firmware.flashsize == 0 || firmware.flashbase + firmware.flashsize > avr->flashend + 1) {
 		report("firmware '%s' has %u bytes of code; the %s holds 1..%u", opt->firmware, firmware.flashsize,
 		       opt->mcu, avr->flashend + 1);
@@ -564,8 +643,62 @@ static avr_t *load_firmware(const options_t *opt)
 	if (firmware.mmcu[0] && strcmp(firmware.mmcu, opt->mcu) != 0)
 		report("note: the ELF's .mmcu section names '%s'; running it as --mcu %s", firmware.mmcu, opt->mcu);
 	avr_load_firmware(avr, &firmware);
-	avr->frequency = opt->freq_hz; /* the command line wins over the ELF's .mmcu section */
+	*app_end = firmware.flashbase + firmware.flashsize;
 	return avr;
+}
+
+/* Reports what is wrong with the --bootloader file. */
+static void bootloader_error(const harness_t *h, const char *wrong, unsigned line)
+{
+	const char *path = h->opt.bootloader;
+	if (line)
+		report("--bootloader %s, line %u: %s (the %s's flash is 0x0000-0x%04x)", path, line, wrong, h->opt.mcu,
+		       h->avr->flashend);
+	else if (wrong == ihex_unreadable)
+		report("cannot read --bootloader %s: %s (make -C bench/simavr optiboot builds a Nano's)", path,
+		       strerror(errno));
+	else
+		report("--bootloader %s: %s", path, wrong);
+}
+
+/* True when start is where a boot section can begin: the last 256 bytes to 8 KB of the flash. */
+static int is_boot_section_start(const avr_t *avr, uint32_t start)
+{
+	uint32_t size = avr->flashend + 1 - start;
+	return size >= 256 && size <= 8192 && (size & (size - 1)) == 0;
+}
+
+/* --bootloader: reads the Intel HEX into the flash above the application and makes its lowest
+ * address the reset vector (the BOOTRST fuse); returns 0 or -1 (reported). */
+static int load_bootloader(harness_t *h)
+{
+	avr_t *avr = h->avr;
+	const char *path = h->opt.bootloader;
+	uint32_t size = avr->flashend + 1;
+	uint8_t *image = malloc(size);
+	if (!image) {
+		report("out of memory for --bootloader");
+		return -1;
+	}
+	memcpy(image, avr->flash, size); /* the gaps between its records keep what the flash holds */
+	ihex_span_t span;
+	unsigned line;
+	const char *wrong = ihex_load(path, image, size, &span, &line);
+	if (!wrong && span.low < h->app_end) wrong = "it overlaps the application of --firmware";
+	if (wrong) {
+		bootloader_error(h, wrong, line);
+		free(image);
+		return -1;
+	}
+	memcpy(avr->flash + span.low, image + span.low, span.high - span.low);
+	free(image);
+	if (!is_boot_section_start(avr, span.low))
+		report("note: --bootloader %s starts at 0x%04x, where no boot section of the %s begins; starting there",
+		       path, span.low, h->opt.mcu);
+	h->boot_start = span.low;
+	avr->reset_pc = avr->pc = span.low;
+	avr->codeend = avr->flashend; /* the whole flash is code now (simavr's ELF loader set the app's end) */
+	return 0;
 }
 
 /* Finds UART0's module in the core's list of I/O modules. */
@@ -610,9 +743,10 @@ static void on_uart_output(avr_irq_t *irq, uint32_t value, void *param)
 	(void)irq;
 	harness_t *h = param;
 	uint8_t byte = (uint8_t)value;
+	uint64_t now = h->link.hold_bytes ? now_ns() : 0; /* the output hold counts wall time */
 	h->uart_bytes_out++;
-	if (bq_push(&h->link.to_host, &byte, 1) < 0) h->out_of_memory = 1;
-	if (frame_ends(h, byte) && h->link.slave_open) ptylink_flush(&h->link);
+	if (ptylink_queue_output(&h->link, &byte, 1, now) < 0) h->out_of_memory = 1;
+	if ((frame_ends(h, byte) || h->link.hold_bytes) && h->link.slave_open) ptylink_flush(&h->link, now);
 }
 
 /* UART_IRQ_OUT_XON: the receive FIFO is empty and reception enabled: feed it. */
@@ -628,7 +762,8 @@ static void on_uart_xon(avr_irq_t *irq, uint32_t value, void *param)
 	(void)value;
 	harness_t *h = param;
 	h->uart_accepting = 1;
-	if (!lockstep(h)) feed_uart(h); /* in lockstep, input goes in only when the AVR waits for it */
+	/* in lockstep, input goes in only when the AVR waits for it (free-run never waits: at once) */
+	if (!lockstep(h) || h->opt.free_run) feed_uart(h);
 }
 
 /* UART_IRQ_OUT_XOFF: 1 = the FIFO is full or reception got disabled: stop feeding. */
@@ -750,13 +885,35 @@ static void take_signals(harness_t *h)
 	}
 }
 
-/* Bounds a wait so that a closed slave and the client's open settle get rechecked. */
+/* Bounds a wait so that a closed slave, the client's open settle and the output hold's
+ * deadline get rechecked. */
 static uint64_t bounded_wait_ns(const harness_t *h, uint64_t timeout_ns, uint64_t now)
 {
 	if (!h->link.slave_open && timeout_ns > CLOSED_SLAVE_WAIT_NS) timeout_ns = CLOSED_SLAVE_WAIT_NS;
 	uint64_t settle_ns = ptylink_settle_wait_ns(&h->link, now);
 	if (settle_ns && settle_ns < timeout_ns) timeout_ns = settle_ns;
+	uint64_t hold_ns = ptylink_hold_wait_ns(&h->link, now);
+	if (hold_ns && hold_ns < timeout_ns) timeout_ns = hold_ns;
 	return timeout_ns;
+}
+
+/* Milliseconds (of the output hold) to nanoseconds. */
+static uint64_t ms_to_ns(double ms)
+{
+	return (uint64_t)(ms * 1e6 + 0.5);
+}
+
+/* --usb-sysfs: a program wrote a new latency into the emulated latency_timer (re-read at every
+ * open of the pty, and when it changed, at most every millisecond): the output hold takes it. */
+static void check_latency_timer(harness_t *h, uint64_t now)
+{
+	int opened = h->link.opens != h->sysfs_opens;
+	h->sysfs_opens = h->link.opens;
+	double ms;
+	if (!usbsysfs_poll(&h->usb_sysfs, now, opened, &ms)) return;
+	h->link.hold_ns = ms_to_ns(ms);
+	report("note: latency_timer %s: the output hold is now %u bytes or %g ms", h->usb_sysfs.path,
+	       h->link.hold_bytes, ms);
 }
 
 /* Waits up to timeout_ns for pty or signal events and handles them; returns WOKE_* bits. */
@@ -764,7 +921,8 @@ static int io_wait(harness_t *h, uint64_t timeout_ns)
 {
 	uint64_t now = now_ns();
 	ptylink_check_open(&h->link, now);
-	ptylink_flush(&h->link); /* output first: the host may be waiting for it */
+	if (h->opt.usb_sysfs) check_latency_timer(h, now);
+	ptylink_flush(&h->link, now); /* output first: the host may be waiting for it */
 	timeout_ns = bounded_wait_ns(h, timeout_ns, now);
 	struct pollfd fds[2] = {{.fd = h->signal_fd, .events = POLLIN}};
 	int nfds = 1 + ptylink_pollfd(&h->link, &fds[1]);
@@ -776,7 +934,10 @@ static int io_wait(harness_t *h, uint64_t timeout_ns)
 		take_signals(h);
 		woke |= WOKE_SIGNAL;
 	}
-	if (nfds > 1 && fds[1].revents) ptylink_handle(&h->link, fds[1].revents, now_ns());
+	if (nfds > 1 && fds[1].revents)
+		ptylink_handle(&h->link, fds[1].revents, now_ns());
+	else if (h->link.hold_bytes)
+		ptylink_flush(&h->link, now_ns()); /* the hold's deadline may have ended the wait */
 	if (h->link.bytes_to_avr != input_before || h->link.closed) woke |= WOKE_INPUT;
 	return woke;
 }
@@ -908,6 +1069,38 @@ static void on_avr_sleep(avr_t *avr, avr_cycle_count_t sleep_cycles)
 	h->awake_since_ns = now_ns();
 }
 
+/* --bootloader: true while the AVR runs the bootloader, which polls the UART and never sleeps. */
+static int in_bootloader(const harness_t *h)
+{
+	return h->opt.bootloader && h->avr->pc >= h->boot_start;
+}
+
+/* --bootloader: true when the AVR executes erased application flash (0xFFFF words). */
+static int in_erased_flash(const harness_t *h)
+{
+	const avr_t *avr = h->avr;
+	return h->opt.bootloader && avr->pc < h->boot_start && avr->flash[avr->pc] == 0xFF &&
+	       avr->flash[avr->pc + 1] == 0xFF;
+}
+
+/* --bootloader, at each service: the bootloader polls the UART awake, so the sleep callback
+ * never paces it. While it waits for the host its time follows the wall clock (its watchdog
+ * timeout is a wall-clock second, as on the chip); what it gains while bytes flow is not paid
+ * back, so a transfer runs as fast as the host and the emulation allow. */
+static void pace_bootloader(harness_t *h)
+{
+	add_awake_debt(h);
+	if (!waiting_for_host(h) && h->idle_debt_ns > 0) h->idle_debt_ns = 0;
+	if (h->idle_debt_ns >= IDLE_MIN_WAIT_NS) {
+		uint64_t start = now_ns();
+		int woke = io_wait(h, (uint64_t)h->idle_debt_ns);
+		h->idle_debt_ns = woke ? 0 : h->idle_debt_ns - (int64_t)(now_ns() - start);
+		if (h->idle_debt_ns < -IDLE_MAX_CREDIT_NS) h->idle_debt_ns = -IDLE_MAX_CREDIT_NS;
+	}
+	h->awake_since_cycle = h->avr->cycle;
+	h->awake_since_ns = now_ns();
+}
+
 /* ---- run loop --------------------------------------------------------------------------- */
 
 /* Fills the figures the stats report needs from the harness. */
@@ -919,6 +1112,7 @@ static avrstats_extra_t stats_extra(const harness_t *h)
 		.bytes_to_host = h->link.bytes_to_host,
 		.bytes_to_avr = h->link.bytes_to_avr,
 		.resets = h->resets,
+		.watchdog_resets = h->watchdog_resets,
 		.motor_duty_max = h->motor_duty_max,
 	};
 }
@@ -934,13 +1128,49 @@ static int dump_stats(harness_t *h)
 	return -1;
 }
 
-/* SIGUSR2: resets the AVR like its reset pin; the pty, queued input and stats stay. */
+/* The reset flags register (MCUSR), or NULL when the core names none. */
+static uint8_t *reset_flags(avr_t *avr)
+{
+	return avr->reset_flags.porf.reg ? &avr->data[avr->reset_flags.porf.reg] : NULL;
+}
+
+/* After a reset: simavr 1.6's avr_reset zeroes every I/O register, MCUSR included, but on the
+ * chip a reset adds its own flag (flag) to those the software has not cleared (kept). */
+static void set_reset_flags(avr_t *avr, uint8_t kept, avr_regbit_t flag)
+{
+	uint8_t *mcusr = reset_flags(avr);
+	if (!mcusr) return;
+	*mcusr |= kept;
+	avr_regbit_set(avr, flag);
+}
+
+/* What the harness forgets at any reset of the AVR. */
+static void forget_before_reset(harness_t *h)
+{
+	h->uart_accepting = 0; /* reception is off until the firmware enables it (XON) */
+	h->frame_left = 0;
+	stats_step_abort(&h->stats);
+}
+
+/* SIGUSR2 or an open with --reset-on-open: resets the AVR like its reset pin (EXTRF); the pty,
+ * queued input and stats stay. */
 static void reset_avr(harness_t *h)
 {
+	uint8_t *mcusr = reset_flags(h->avr);
+	uint8_t kept = mcusr ? *mcusr : 0;
 	avr_reset(h->avr);
-	h->uart_accepting = 0; /* reception is off until the firmware enables it (XON) */
-	stats_step_abort(&h->stats);
+	set_reset_flags(h->avr, kept, h->avr->reset_flags.extrf);
+	forget_before_reset(h);
 	h->resets++;
+}
+
+/* simavr's watchdog reset has just run (inside avr_run(): it sets WDRF itself): keep the flags
+ * the software had not cleared, as the chip does. */
+static void watchdog_reset_done(harness_t *h, uint8_t kept)
+{
+	set_reset_flags(h->avr, kept, h->avr->reset_flags.wdrf);
+	forget_before_reset(h);
+	h->watchdog_resets++;
 }
 
 /* Pauses emulation while 1 MiB of output waits for a reader (backpressure, no loss). */
@@ -1018,14 +1248,46 @@ static void sample_motor_pins(harness_t *h)
 	if (duty > h->motor_duty_max) h->motor_duty_max = duty;
 }
 
+/* True when the run loop should stop for a reason other than the firmware. */
+static int should_stop(const harness_t *h)
+{
+	return h->exit_signal || h->link.closed || h->out_of_memory || h->sensors.failed ||
+	       (h->opt.max_cycles && h->avr->cycle >= h->opt.max_cycles);
+}
+
+/* True when the pty was opened since the last --reset-on-open reset: the board restarts. */
+static int open_resets(const harness_t *h)
+{
+	return h->opt.reset_on_open && h->link.opens != h->opens_reset;
+}
+
+/* --bootloader, no application: a chip runs through the erased flash into the bootloader, which
+ * (no EXTRF) jumps to 0 again, for ever; simavr would crash once optiboot's rcall into its
+ * appStart has pushed the stack out of SRAM (about a second). Nothing of it shows outside, so
+ * the AVR waits here, emulated time stopped, until the next reset (or the end of the run). */
+static void park_in_erased_flash(harness_t *h)
+{
+	while (!should_stop(h) && !h->reset_requested && !open_resets(h)) {
+		io_wait(h, CLOSED_SLAVE_WAIT_NS);
+		if (h->dump_requested) {
+			h->dump_requested = 0;
+			dump_stats(h);
+		}
+	}
+	h->awake_since_cycle = h->avr->cycle;
+	h->awake_since_ns = now_ns();
+}
+
 /* Polls the pty and signals, feeds the UART, acts on requests; runs every few thousand cycles. */
 static void service(harness_t *h)
 {
 	sample_motor_pins(h);
 	io_wait(h, 0);
 	wait_for_reader(h);
-	if (!lockstep(h)) feed_uart(h);
-	if (h->opt.reset_on_open && h->link.opens != h->opens_reset) {
+	if (!lockstep(h) || h->opt.free_run) feed_uart(h); /* free-run never waits in a sleep: feed here */
+	if (!h->opt.free_run && !lockstep(h) && in_bootloader(h)) pace_bootloader(h);
+	if (in_erased_flash(h)) park_in_erased_flash(h);
+	if (open_resets(h)) {
 		h->opens_reset = h->link.opens; /* DTR pulsed: the board restarts */
 		h->reset_requested = 1;
 	}
@@ -1040,13 +1302,6 @@ static void service(harness_t *h)
 	uint64_t next = h->avr->cycle + SERVICE_INTERVAL_CYCLES;
 	if (h->opt.max_cycles && next > h->opt.max_cycles) next = h->opt.max_cycles;
 	h->next_service_cycle = next;
-}
-
-/* True when the run loop should stop for a reason other than the firmware. */
-static int should_stop(const harness_t *h)
-{
-	return h->exit_signal || h->link.closed || h->out_of_memory || h->sensors.failed ||
-	       (h->opt.max_cycles && h->avr->cycle >= h->opt.max_cycles);
 }
 
 /* Reports why the firmware stopped and returns the matching exit code. */
@@ -1096,8 +1351,12 @@ static int run_emulation(harness_t *h)
 		avr_flashaddr_t pc_before = avr->pc;
 		avr_cycle_count_t cycle_before = avr->cycle;
 		uint64_t sleep_before = h->stats.sleep_cycles;
-		avr->run_cycle_limit = batch_cycles; /* set each time: every avr_reset() puts back 1 */
+		avr->run_cycle_limit = batch_cycles;          /* set each time: every avr_reset() puts back 1 */
+		int watchdog_reset = avr->run != h->core_run; /* simavr's watchdog fired: this call resets */
+		uint8_t *mcusr = reset_flags(avr);
+		uint8_t flags_before = mcusr ? *mcusr : 0;
 		int state = avr_run(avr);
+		if (watchdog_reset) watchdog_reset_done(h, flags_before);
 		if (exact) stats_sample_sp(&h->stats, avr, pc_before);
 		if (h->profile_cycles) profile_sample(h, pc_before, cycle_before, sleep_before);
 		if (state == cpu_Done || state == cpu_Crashed) return firmware_stopped(h, state);
@@ -1165,8 +1424,10 @@ static int setup(harness_t *h)
 	avr_global_logger_set(log_to_stderr);
 	h->signal_fd = open_signal_fd();
 	if (h->signal_fd < 0) return EXIT_USAGE;
-	h->avr = load_firmware(&h->opt);
-	if (!h->avr || connect_uart(h) < 0) return EXIT_USAGE;
+	h->avr = load_firmware(&h->opt, &h->app_end);
+	if (!h->avr || (h->opt.bootloader && load_bootloader(h) < 0) || connect_uart(h) < 0) return EXIT_USAGE;
+	h->avr->frequency = h->opt.freq_hz; /* the command line wins over the ELF's .mmcu section */
+	h->core_run = h->avr->run;
 	if (h->opt.eeprom_file && eeprom_load(h) < 0) return EXIT_USAGE;
 	if (h->opt.i2c_fault_count && !h->opt.imu) {
 		report("%s needs --imu: there are no emulated chips on the bus", h->opt.fault_option);
@@ -1199,9 +1460,14 @@ static int setup(harness_t *h)
 		}
 	}
 	h->stats.sp_sampled = per_instruction(h);
-	if (ptylink_open(&h->link) < 0 || announce_pty(h) < 0) return EXIT_USAGE;
+	if (ptylink_open(&h->link) < 0) return EXIT_USAGE;
 	h->link.reopenable = h->opt.reset_on_open;
-	return 0;
+	h->link.hold_bytes = h->opt.hold_bytes;
+	h->link.hold_ns = ms_to_ns(h->opt.hold_ms);
+	if (h->opt.usb_sysfs &&
+	    usbsysfs_create(&h->usb_sysfs, h->opt.usb_sysfs, h->link.slave_path, h->opt.hold_ms) < 0)
+		return EXIT_USAGE;
+	return announce_pty(h) < 0 ? EXIT_USAGE : 0;
 }
 
 /* Saves the EEPROM and the stats, closes everything; returns the final exit code. */
@@ -1211,6 +1477,7 @@ static int finish(harness_t *h, int code)
 	if (h->avr && dump_stats(h) < 0 && code == EXIT_OK) code = EXIT_RUNTIME;
 	if (h->profile_cycles && profile_save(h) < 0 && code == EXIT_OK) code = EXIT_RUNTIME;
 	stats_close(&h->stats);
+	usbsysfs_remove(&h->usb_sysfs);
 	ptylink_close(&h->link);
 	return code;
 }
@@ -1222,6 +1489,7 @@ int main(int argc, char **argv)
 	if (code >= 0) return code;
 	code = setup(&harness);
 	if (code != 0) {
+		usbsysfs_remove(&harness.usb_sysfs);
 		ptylink_close(&harness.link);
 		return code;
 	}

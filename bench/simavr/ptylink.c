@@ -61,6 +61,13 @@ int ptylink_open(ptylink_t *link)
 	return 0;
 }
 
+/* Drops all output, held or not. */
+static void drop_output(ptylink_t *link)
+{
+	bq_clear(&link->to_host);
+	link->released = 0;
+}
+
 void ptylink_close(ptylink_t *link)
 {
 	if (link->master_fd >= 0) close(link->master_fd);
@@ -78,7 +85,7 @@ static void update_settled(ptylink_t *link, uint64_t now_ns)
 void ptylink_check_open(ptylink_t *link, uint64_t now_ns)
 {
 	if (!link->slave_open && !link->closed) {
-		if (link->reopenable) bq_clear(&link->to_host); /* a USB bridge with no reader drops it */
+		if (link->reopenable) drop_output(link); /* a USB bridge with no reader drops it */
 		struct pollfd pfd = {.fd = link->master_fd, .events = 0};
 		int ready = poll(&pfd, 1, 0);
 		if (ready == 0 || (ready == 1 && !(pfd.revents & POLLHUP))) {
@@ -101,7 +108,7 @@ static void slave_closed(ptylink_t *link)
 	link->settled = 0;
 	link->want_pollout = 0;
 	bq_clear(&link->to_avr);
-	bq_clear(&link->to_host);
+	drop_output(link);
 }
 
 int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd)
@@ -111,7 +118,7 @@ int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd)
 	pfd->revents = 0;
 	if (!link->slave_open || link->closed) return 0; /* a closed slave reports POLLHUP forever: never block on it */
 	if (bq_len(&link->to_avr) < PTYLINK_QUEUE_CAP_BYTES) pfd->events |= POLLIN;
-	if (link->want_pollout && link->settled && bq_len(&link->to_host)) pfd->events |= POLLOUT;
+	if (link->want_pollout && link->settled && link->released) pfd->events |= POLLOUT;
 	return 1;
 }
 
@@ -150,17 +157,47 @@ void ptylink_handle(ptylink_t *link, short revents, uint64_t now_ns)
 	if ((revents & POLLHUP) && link->slave_seen && link->slave_open) slave_closed(link);
 	if (revents & POLLOUT) link->want_pollout = 0;
 	update_settled(link, now_ns);
-	ptylink_flush(link);
+	ptylink_flush(link, now_ns);
 }
 
-void ptylink_flush(ptylink_t *link)
+/* Bytes queued for the host that the bridge still holds. */
+static size_t held_bytes(const ptylink_t *link)
 {
-	while (link->settled && link->slave_open && !link->closed && bq_len(&link->to_host)) {
-		size_t len = bq_len(&link->to_host);
+	return bq_len(&link->to_host) - link->released;
+}
+
+int ptylink_queue_output(ptylink_t *link, const uint8_t *bytes, size_t len, uint64_t now_ns)
+{
+	if (link->hold_bytes && held_bytes(link) == 0) link->held_since_ns = now_ns;
+	if (bq_push(&link->to_host, bytes, len) < 0) return -1;
+	size_t held = held_bytes(link);
+	if (!link->hold_bytes)
+		link->released += len;
+	else if (held >= link->hold_bytes) { /* the bridge's buffer is full: it sends whole chunks */
+		link->released += held - held % link->hold_bytes;
+		link->held_since_ns = now_ns;
+	}
+	return 0;
+}
+
+uint64_t ptylink_hold_wait_ns(const ptylink_t *link, uint64_t now_ns)
+{
+	if (!link->hold_bytes || held_bytes(link) == 0) return 0;
+	uint64_t deadline = link->held_since_ns + link->hold_ns;
+	return deadline > now_ns ? deadline - now_ns : 1;
+}
+
+void ptylink_flush(ptylink_t *link, uint64_t now_ns)
+{
+	if (link->hold_bytes && held_bytes(link) && now_ns >= link->held_since_ns + link->hold_ns)
+		link->released = bq_len(&link->to_host); /* the latency timer ran out: all held bytes go */
+	while (link->settled && link->slave_open && !link->closed && link->released) {
+		size_t len = link->released;
 		ssize_t n = write(link->master_fd, bq_peek(&link->to_host),
 				  len < WRITE_CHUNK_BYTES ? len : WRITE_CHUNK_BYTES);
 		if (n > 0) {
 			bq_consume(&link->to_host, (size_t)n);
+			link->released -= (size_t)n;
 			link->bytes_to_host += (uint64_t)n;
 		} else if (n < 0 && errno == EINTR) {
 			continue;

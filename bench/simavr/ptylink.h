@@ -27,6 +27,11 @@ typedef struct ptylink {
 	uint64_t settle_deadline_ns; /* monotonic time at which output flows anyway */
 	uint64_t bytes_to_avr;       /* total bytes read from the master */
 	uint64_t bytes_to_host;      /* total bytes written to the master */
+	uint32_t hold_bytes;         /* output hold (a USB-serial bridge): a chunk goes when this many
+				      * bytes are held; 0: no hold, bytes go at once */
+	uint64_t hold_ns;            /* ... or when the oldest held byte has waited this long (wall time) */
+	size_t released;             /* bytes at the head of to_host the bridge has let go */
+	uint64_t held_since_ns;      /* monotonic time the oldest held byte came */
 } ptylink_t;
 
 /* Creates the pty with a raw-mode slave; returns 0, or -1 with an error on stderr. */
@@ -39,8 +44,13 @@ void ptylink_check_open(ptylink_t *link, uint64_t now_ns);
 int ptylink_pollfd(const ptylink_t *link, struct pollfd *pfd);
 /* Handles the master's poll result: reads input, writes output, notices the close. */
 void ptylink_handle(ptylink_t *link, short revents, uint64_t now_ns);
-/* Writes as much queued output as the pty takes now (no-op until settled). */
-void ptylink_flush(ptylink_t *link);
+/* Queues output for the host (held by the output hold, if any); returns 0, or -1 out of memory. */
+int ptylink_queue_output(ptylink_t *link, const uint8_t *bytes, size_t len, uint64_t now_ns);
+/* Writes as much released output as the pty takes now (no-op until settled); the output hold
+ * first lets go of bytes held for hold_ns. */
+void ptylink_flush(ptylink_t *link, uint64_t now_ns);
+/* Nanoseconds until the output hold lets go of the bytes it holds, or 0 when it holds none. */
+uint64_t ptylink_hold_wait_ns(const ptylink_t *link, uint64_t now_ns);
 /* Nanoseconds until output is released anyway, or 0 when it needs no settle wait. */
 uint64_t ptylink_settle_wait_ns(const ptylink_t *link, uint64_t now_ns);
 /* Writes path + newline into file atomically (temp file + rename); returns 0 or -1. */
