@@ -19,3 +19,7 @@ class FirmwareBuildError(BenchError):
 
 class HandshakeError(BenchError):
     """The firmware did not answer as expected (no HEARTBEAT, no PARAM_VALUE, no COMMAND_ACK)."""
+
+
+class BoardError(BenchError):
+    """A real (or virtual) board could not be flashed, or runs another firmware than the one under test."""

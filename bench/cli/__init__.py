@@ -7,6 +7,8 @@
         With --view, --serve or --rrd OUT.rrd the ride is also shown in rerun (the same tlog).
     bench boot [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--json]
         open the link, wait for the firmware's HEARTBEAT, read its parameters, print both.
+    bench flash --target DEVICE [--firmware ELF|HEX] [--baud N] [--json]
+        write the firmware onto a Nano through its bootloader (avrdude), then check that it runs it.
     bench calibrate [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--gyro-only | --level-only] [--json]
         the IMU calibration on the robot (MAV_CMD_PREFLIGHT_CALIBRATION): gyro offset, level trim.
     bench view [--target sim|DEVICE|URL] [--baud N] [--firmware ELF] [--record FILE.tlog]
@@ -25,18 +27,20 @@
     bench perf [--suite] [--json] ...
         the benchmarks (bench.tools.perf).
 
-Errors the user can act on are one line on stderr and exit status 2; no traceback.
+On a board (a device, not sim) the commands wait out its auto-reset, time the link's round
+trip and refuse a board whose image is not --firmware's (bench.board); --no-identity-check
+runs what is on it. Errors the user can act on are one line on stderr and exit status 2; no traceback.
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from bench.cli import boot, calibrate, perf, replay, report, ride, tune, view
+from bench.cli import boot, calibrate, flash, perf, replay, report, ride, tune, view
 from bench.cli.common import EXIT_ERROR, BenchParser
 from bench.errors import BenchError
 
-SUBCOMMANDS = (ride, boot, calibrate, view, replay, tune, report, perf)
+SUBCOMMANDS = (ride, boot, flash, calibrate, view, replay, tune, report, perf)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,14 +19,16 @@ def _heartbeat_summary(hb) -> dict:
 def cmd_boot(args: argparse.Namespace) -> int:
     """Boot handshake: HEARTBEAT and parameters of the firmware on the target."""
     started = time.monotonic()
-    with open_target(args.target, baud=args.baud, firmware=args.firmware) as link:
+    with open_target(args.target, baud=args.baud, firmware=args.firmware, board="report") as link:
         mav = Mav(link)
         texts: list = []
         heartbeat = mav.wait_heartbeat(keep_others=texts)
         params = mav.read_params(keep_others=texts)
+        board = getattr(link, "report", None)    # a device: what opening it found (bench.board.session)
     result = {"target": args.target, "heartbeat": _heartbeat_summary(heartbeat), "params": params,
               "statustext": [m.text for m in texts if m.get_type() == "STATUSTEXT"],
-              "wall_time_s": round(time.monotonic() - started, 3)}
+              "wall_time_s": round(time.monotonic() - started, 3),
+              "board": board.as_dict() if board is not None else None}
     if args.json:
         print(json.dumps(result))
     else:

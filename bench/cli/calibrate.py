@@ -9,7 +9,7 @@ import argparse
 import json
 import time
 
-from bench.cli.common import add_target_options
+from bench.cli.common import add_target_options, board_check
 from bench.errors import BenchError
 from bench.mavlink.mav import Mav
 from bench.target import open_target
@@ -72,7 +72,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     """Calibrate the firmware on the target and print the result."""
     if args.gyro_only and args.level_only:
         raise BenchError("--gyro-only and --level-only exclude each other: give one, or neither for both")
-    with open_target(args.target, baud=args.baud, firmware=args.firmware) as link:
+    with open_target(args.target, baud=args.baud, firmware=args.firmware, board=board_check(args)) as link:
         mav = Mav(link)
         mav.wait_heartbeat()
         outcome = calibrate(mav, gyro=not args.level_only, level=not args.gyro_only, timeout_s=args.timeout)

@@ -52,7 +52,15 @@ def add_target_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", default="sim",
                         help="sim (the built firmware in simavr), a serial device, or a pyserial URL (default: sim)")
     parser.add_argument("--baud", type=_baud, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
-    parser.add_argument("--firmware", help="AVR ELF to run with --target sim (default: build the checkout's firmware)")
+    parser.add_argument("--firmware", help="AVR ELF to run with --target sim, or the ELF/HEX a board must run "
+                                           "(default: build the checkout's firmware)")
+    parser.add_argument("--no-identity-check", action="store_true",
+                        help="on a board: run whatever firmware it has instead of refusing one that is not --firmware")
+
+
+def board_check(args: argparse.Namespace) -> str:
+    """open_target's board= for the target options: refuse another image, or only report it."""
+    return "report" if getattr(args, "no_identity_check", False) else "check"
 
 
 def parse_set(text: str) -> tuple[str, float]:

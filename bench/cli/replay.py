@@ -10,7 +10,15 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from bench.cli.common import OptionError, add_viewer_options, check_outputs, output_from_args, parse_set, wants_viewer
+from bench.cli.common import (
+    OptionError,
+    add_viewer_options,
+    board_check,
+    check_outputs,
+    output_from_args,
+    parse_set,
+    wants_viewer,
+)
 from bench.cli.options import baud as _baud, number as _number
 from bench.cli.progress import close, progress_bar
 from bench.hil.replay import ReplayError, ReplayReport, replay_into
@@ -36,7 +44,7 @@ def _speed(text: str) -> float:
 
 
 _INTO_ONLY = (("--json", "json"), ("--tolerance", "tolerance"), ("--set", "set"), ("--firmware", "firmware"),
-              ("--baud", "baud"), ("--inject", "inject"))
+              ("--baud", "baud"), ("--inject", "inject"), ("--no-identity-check", "no_identity_check"))
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -94,7 +102,7 @@ def cmd_replay_into(args) -> int:
                                              progress=bar)
         else:
             report = replay_into(path, args.into, baud=args.baud or DEFAULT_BAUD, firmware=firmware,
-                                 overrides=overrides, tolerance=tolerance, progress=bar)
+                                 overrides=overrides, tolerance=tolerance, progress=bar, board=board_check(args))
     finally:
         close(bar)
     if report.damage:
@@ -165,7 +173,10 @@ def add_parser(sub) -> None:
     replay = sub.add_parser("replay", help="a recording into rerun, or (--into) into the firmware with a diff")
     replay.add_argument("file", metavar="FILE.tlog", help="the recording")
     replay.add_argument("--into", metavar="sim|DEVICE", help="replay the sensor samples into this firmware target")
-    replay.add_argument("--firmware", help="AVR ELF to run with --into sim (default: build the checkout's firmware)")
+    replay.add_argument("--firmware", help="AVR ELF to run with --into sim, or the ELF/HEX a board must run "
+                                           "(default: build the checkout's firmware)")
+    replay.add_argument("--no-identity-check", action="store_true",
+                        help="with --into DEVICE: replay into whatever firmware the board has")
     replay.add_argument("--baud", type=_baud, help=f"with --into: UART baud rate (default: {DEFAULT_BAUD})")
     replay.add_argument("--inject", choices=("hil", "sensors"),
                         help="with --into: replay the samples over the link in HIL mode (hil), or into the "

@@ -10,6 +10,7 @@ from pathlib import Path
 from bench.cli.common import (
     add_target_options,
     add_viewer_options,
+    board_check,
     check_outputs,
     output_from_args,
     parse_set,
@@ -56,7 +57,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
                     robot=args.robot, scenario=args.scenario, duration_s=args.duration,
                     overrides=dict(args.set or []), paper=args.paper, seed=args.seed, record=record,
                     link_faults=_link_faults(args), spin_s=args.spin_us * 1e-6, inject=args.inject,
-                    taps=(view.tap,) if view is not None else ())
+                    taps=(view.tap,) if view is not None else (), board=board_check(args))
     bar = progress_bar("steps", enabled=not args.json)
     try:
         with view or contextlib.nullcontext():

@@ -57,7 +57,7 @@ def cmd_view(args: argparse.Namespace) -> int:
         print(f"bench: web viewer at {viewer.url}", file=sys.stderr, flush=True)
     recorder = Recorder(record, clock_us=wall_clock_us)
     try:
-        with open_target(args.target, baud=args.baud, firmware=args.firmware) as link:
+        with open_target(args.target, baud=args.baud, firmware=args.firmware, board="raw") as link:
             mav = Mav(link)
             mav.taps.extend([recorder, viewer.tap])
             mav.wait_heartbeat(keep_others=[])

@@ -234,12 +234,13 @@ def check_every_step(recording: Recording, path: Path) -> None:
 
 
 def replay_into(path: Path, target: str, *, baud: int, firmware: Path | None, overrides: dict[str, float],
-                tolerance: float = 0.0, progress=None) -> ReplayReport:
-    """Replay path into the firmware on target and compare; ReplayError/RideError if it cannot run."""
+                tolerance: float = 0.0, progress=None, board: str = "check") -> ReplayReport:
+    """Replay path into the firmware on target and compare; ReplayError/RideError if it cannot run.
+    board: on a device, refuse an image other than firmware ("check") or only say it ("report")."""
     recording = read_recording(Path(path))
     check_every_step(recording, Path(path))
     started = time.monotonic()
-    with open_target(target, baud=baud, firmware=firmware) as link:
+    with open_target(target, baud=baud, firmware=firmware, board=board) as link:
         replayer = Replayer(Mav(link), recording, tolerance)
         params = replayer.boot(overrides)
         replayer.run(hil_stamps(recording, params["LOOP_MS"]), progress)

@@ -63,6 +63,7 @@ class RideSpec:
                                 # or "sensors" (simavr only: the emulated I2C chips and the motor pins)
     harness_options: dict = field(default_factory=dict)   # sensor level: more SimHarness options (i2c_faults)
     actuation_delay_s: float = 0.0   # HIL level: the plant takes each PWM this long after its sample instant
+    board: str = "check"        # on a board: refuse an image other than firmware ("check"), or only say it ("report")
 
 
 @dataclass
@@ -156,7 +157,8 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
         model = DelayedActuation(model, spec.actuation_delay_s)
     recorder = Recorder(spec.record) if spec.record else None
     try:
-        with open_target(spec.target, baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s) as link:
+        with open_target(spec.target, baud=spec.baud, firmware=spec.firmware, spin_s=spec.spin_s,
+                         board=spec.board) as link:
             faults = spec.link_faults or scenario.link_faults
             if faults is not None and faults.active:
                 link = FaultyLink(link, faults).disarm()    # the faults start with the first step
@@ -180,13 +182,27 @@ def run_ride(spec: RideSpec, progress: Callable[[int, int], None] | None = None)
                 raise
             wall_s = time.monotonic() - started
             cycles = _max_step_cycles(getattr(link, "inner", link))
+            board = _board_report(link)
     finally:
         if recorder is not None:
             recorder.close()
+    link_report = runner.link_report()
+    if board is not None:
+        link_report["board"] = board.as_dict()
     summary = summarize(runner.log, balanced=balanced, wall_time_s=wall_s, params=params,
-                        max_step_cycles=cycles, record=spec.record, link=runner.link_report(),
+                        max_step_cycles=cycles, record=spec.record, link=link_report,
                         bound_deg=ride_bound_deg(runner, scenario))
     return Ride(summary, runner, scenario)
+
+
+def _board_report(link):
+    """What opening a board found (bench.board.session.BoardReport), None for sim and URLs."""
+    while link is not None:
+        report = link.__dict__.get("report")
+        if report is not None:
+            return report
+        link = link.__dict__.get("inner")
+    return None
 
 
 def sensor_ride_params(spec: RideSpec, scenario: Scenario) -> dict[str, float]:

@@ -90,6 +90,11 @@ class SerialLink(Link):
             raise LinkError(_explain_open_failure(url, exc)) from exc
         self._fd = _file_descriptor(self._port)
 
+    @property
+    def port(self):
+        """The open pyserial port (None once closed)."""
+        return self._port
+
     def read(self, max_bytes: int = 4096, timeout_s: float = 0.0) -> bytes:
         try:
             if self._fd is not None:

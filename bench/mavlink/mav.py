@@ -96,6 +96,15 @@ class Mav:
                 tap("rx", raw)
         return msg
 
+    def unread(self) -> bytes:
+        """The bytes read from the link but not yet handed out (queued messages, a partial frame),
+        for a link that gives them to the next reader (bench.board.BoardLink.give_back)."""
+        queued = b"".join(bytes(msg.get_msgbuf()) for msg in self._pending)
+        self._pending.clear()
+        rest = bytes(self._frames.buffer)
+        self._frames.buffer.clear()
+        return queued + rest
+
     def listen(self, seconds: float) -> list:
         """Every message that arrives in `seconds` of wall time (for a sender that never goes
         quiet, such as normal mode's streams, where drain would not end)."""

@@ -157,6 +157,7 @@ _SIGNATURES = {
     "clock64_start": (None, [P(Clock64), C.c_uint64, C.c_uint32]),
     "clock64_extend": (C.c_uint64, [P(Clock64), C.c_uint32]),
     "core_abi_sizeof": (C.c_uint16, [C.c_uint8]),
+    "adler32_flash": (C.c_uint32, [C.c_void_p, C.c_uint16]),
 }
 
 

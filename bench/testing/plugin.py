@@ -2,7 +2,9 @@
 
 Options (one group): --bench-target (sim, or a serial device / pyserial URL: the same
 suite then runs on a real Nano flashed with the same build), --bench-baud,
---bench-firmware, --bench-inject (where the `hil` fixture's rides meet the firmware
+--bench-firmware (the ELF simavr runs, or the image a board must run: a board that runs
+another is refused before any test), --bench-flash (write that image onto the board first,
+with avrdude through its bootloader), --bench-inject (where the `hil` fixture's rides meet the firmware
 unless a test says: hil, or sensors for simavr's emulated I2C chips and motor pins).
 Fixtures, layered: `bench_target` -> `firmware` (the ELF, built once per test run) ->
 `link` (an open Link per test) -> `mav` (MAVLink on it, after HEARTBEAT);
@@ -47,7 +49,10 @@ def pytest_addoption(parser: pytest.Parser) -> None:
     group.addoption("--bench-target", default="sim",
                     help="sim (firmware in simavr, default) or a serial device / pyserial URL of a real Nano")
     group.addoption("--bench-baud", type=int, default=DEFAULT_BAUD, help="UART baud rate of the firmware")
-    group.addoption("--bench-firmware", default=None, help="AVR ELF for the sim target (default: build it)")
+    group.addoption("--bench-firmware", default=None,
+                    help="AVR ELF for the sim target, or the ELF/HEX a board must run (default: build it)")
+    group.addoption("--bench-flash", action="store_true",
+                    help="flash --bench-firmware (or the build) onto the --bench-target board before the tests")
     group.addoption("--bench-inject", choices=("hil", "sensors"), default="hil",
                     help="where the hil fixture's rides meet the firmware unless a test says: hil (samples over "
                          "the link, default) or sensors (simavr's emulated I2C chips and motor pins)")
@@ -56,8 +61,27 @@ def pytest_addoption(parser: pytest.Parser) -> None:
 def pytest_configure(config: pytest.Config) -> None:
     if config.getoption("--bench-inject") == "sensors" and config.getoption("--bench-target") != "sim":
         raise pytest.UsageError("--bench-inject sensors needs --bench-target sim: a real board reads its own IMU")
+    if config.getoption("--bench-flash") and config.getoption("--bench-target") == "sim":
+        raise pytest.UsageError("--bench-flash needs --bench-target DEVICE: the sim target loads the ELF itself")
     config.addinivalue_line("markers", "hardware: needs a real board on --bench-target; skipped on sim")
     config.addinivalue_line("markers", "sim: needs the simulated target (simavr); skipped on a real board")
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """--bench-flash: the image onto the board, once (in the controller, not in each xdist worker)."""
+    config = session.config
+    if not config.getoption("--bench-flash") or hasattr(config, "workerinput"):
+        return
+    from bench.board.flash import flash_image
+    from bench.board.session import expected_image
+    from bench.errors import BenchError
+
+    firmware = config.getoption("--bench-firmware")
+    try:
+        image = expected_image(Path(firmware) if firmware else None, config.getoption("--bench-baud"))
+        flash_image(config.getoption("--bench-target"), image)
+    except BenchError as exc:
+        pytest.exit(f"--bench-flash: {exc}", returncode=pytest.ExitCode.USAGE_ERROR)
 
 
 SKIP_ON_SIM = pytest.mark.skip(reason="needs a real board: run with --bench-target /dev/ttyUSB0")

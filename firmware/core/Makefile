@@ -8,7 +8,7 @@ BUILD    := ../build
 HOST_DIR := $(BUILD)/host
 AVR_DIR  := $(BUILD)/core-avr
 
-CORE_SRCS := imu.c kalman.c rng.c rng_table.c enkf.c pid.c params.c speed_hold.c calibration.c balance.c clock.c
+CORE_SRCS := imu.c kalman.c rng.c rng_table.c enkf.c pid.c params.c speed_hold.c calibration.c balance.c clock.c adler32.c
 CORE_HDRS := $(wildcard *.h)
 
 HOST_CC   := gcc

@@ -183,3 +183,9 @@ void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES])
     for (uint8_t i = 0; i < HAL_CHIP_UID_BYTES; i++)
         uid[i] = (uint8_t)(0x10 + i); /* a fixed serial */
 }
+
+uint32_t hal_image_checksum(uint16_t *size_bytes)
+{
+    *size_bytes = 0; /* the host has no flash image: the Adler-32 of nothing */
+    return 1u;
+}

@@ -90,6 +90,9 @@ void hal_reboot(void) __attribute__((noreturn));
 /* The chip's serial number: the 10 lot, wafer and position bytes of the signature row. */
 #define HAL_CHIP_UID_BYTES 10
 void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES]);
+/* The application image in flash (address 0 to the end of .data's load image, what the ELF
+ * puts in flash): its length into *size_bytes and its Adler-32, checksummed by hal_init. */
+uint32_t hal_image_checksum(uint16_t *size_bytes);
 
 #ifdef __cplusplus
 }

@@ -8,6 +8,7 @@
 #include <avr/sleep.h>
 #include <avr/wdt.h>
 
+#include "adler32.h"
 #include "adxl345.h"
 #include "board_nano.h"
 #include "hal_avr.h"
@@ -27,8 +28,15 @@ static void motor_pins_write(int16_t pwm_left, int16_t pwm_right)
     analogWrite(BOARD_MOTOR_RIGHT_PWM_PIN, pwm_right < 0 ? -pwm_right : pwm_right);
 }
 
+/* The end of the application image: the linker's end of .data's load image in flash. */
+extern "C" const uint8_t __data_load_end[];
+static uint16_t image_bytes;
+static uint32_t image_adler32;
+
 void hal_init(void)
 {
+    image_bytes = (uint16_t)(uintptr_t)__data_load_end;
+    image_adler32 = adler32_flash(0u, image_bytes); /* about 33 cycles a byte: 61 ms of the boot */
     pinMode(BOARD_MOTOR_LEFT_PWM_PIN, OUTPUT);
     pinMode(BOARD_MOTOR_RIGHT_PWM_PIN, OUTPUT);
     pinMode(BOARD_MOTOR_LEFT_DIR_PIN, OUTPUT);
@@ -247,4 +255,10 @@ void hal_chip_uid(uint8_t uid[HAL_CHIP_UID_BYTES])
     for (uint8_t i = 0; i < HAL_CHIP_UID_BYTES; i++) {
         uid[i] = boot_signature_byte_get(0x0E + i);
     }
+}
+
+uint32_t hal_image_checksum(uint16_t *size_bytes)
+{
+    *size_bytes = image_bytes;
+    return image_adler32;
 }

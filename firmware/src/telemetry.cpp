@@ -152,6 +152,16 @@ static void git_hash8(uint8_t dst[8])
     flash_memcpy(dst, hash, sizeof(hash) - 1 < 8 ? sizeof(hash) - 1 : 8);
 }
 
+/* The image's identity into dst: its Adler-32 (bytes 0-3) and length (4-5), little endian. */
+static void image_identity(uint8_t dst[8])
+{
+    uint16_t size_bytes;
+    uint32_t adler = hal_image_checksum(&size_bytes);
+    memset(dst, 0, 8);
+    memcpy(dst, &adler, sizeof(adler));
+    memcpy(dst + 4, &size_bytes, sizeof(size_bytes));
+}
+
 __attribute__((noinline)) void telemetry_autopilot_version(void)
 {
     mavlink_autopilot_version_t m;
@@ -160,6 +170,7 @@ __attribute__((noinline)) void telemetry_autopilot_version(void)
     m.capabilities = CAPABILITIES;
     m.flight_sw_version = BUILD_SW_VERSION;
     git_hash8(m.flight_custom_version);
+    image_identity(m.os_custom_version);
     hal_chip_uid(uid);
     memcpy(&m.uid, uid, sizeof(m.uid)); /* the first 8 bytes; uid2 has all 10 */
     memcpy(m.uid2, uid, sizeof(uid));

@@ -28,7 +28,8 @@ void telemetry_state(uint64_t time_us, const balance_telem_t *t, uint16_t step_u
                      uint16_t flags, uint8_t filter);
 /* RAW_IMU: the raw counts of a sample the filter used, stamped with firmware time in us. */
 void telemetry_raw_imu(uint64_t time_us, const imu_raw_t *raw);
-/* AUTOPILOT_VERSION: capabilities, the build's version and git hash, the chip's serial as uid. */
+/* AUTOPILOT_VERSION: capabilities, the build's version and git hash, the image's Adler-32 and length
+ * (os_custom_version), the chip's serial as uid. */
 void telemetry_autopilot_version(void);
 /* PROTOCOL_VERSION: MAVLink 2 only, the dialect's hash and the build's git hash. */
 void telemetry_protocol_version(void);

@@ -73,7 +73,9 @@ def test_the_firmware_survives_each_fault_of_its_bus(hil):
     said = [t for t in texts if t in expected]
     assert said == expected, f"the firmware said {texts}"
     assert ride.summary.balanced, f"the robot fell at {ride.summary.fell_at_s} s ({ride.summary.record})"
-    changes = [e for e in ride.runner.events if e.chip == 0 and 2.0 < e.time_us / 1e6 < 2.1]
+    # the gyro's window, 2.0-2.1 s on the chips' clock (the firmware's, from power-on), in the ride's time
+    start_us, end_us = (t_us - ride.runner.offset_us for t_us in (2_000_000, 2_100_000))
+    changes = [e for e in ride.runner.events if e.chip == 0 and start_us < e.time_us < end_us]
     stopped = next((i for i, e in enumerate(changes) if e.pwm == (0, 0)), None)
     assert stopped is not None, f"the motors never stopped while the gyro was gone: {changes}"
     assert changes[stopped].time_us - changes[0].time_us < 1000, f"the motors took long to stop: {changes}"

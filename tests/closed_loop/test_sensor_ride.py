@@ -158,7 +158,8 @@ def test_the_recording_holds_the_bench_records_and_the_firmware_telemetry_in_emu
         assert kind in kinds, f"no {kind} from the firmware in the recording"
     stamps = [r.time_us for r in records]
     assert stamps == sorted(stamps), "the recording's stamps go back in time"
-    states = [r for r in records if r.msg.get_type() == "BALANCE_STATE"]
+    # a state sent before the first control step (while the ADXL345 turns on) carries stamp 0
+    states = [r for r in records if r.msg.get_type() == "BALANCE_STATE" and r.msg.time_usec > 0]
     late_us = [record.time_us - record.msg.time_usec for record in states]
     print(f"\nBALANCE_STATE recorded {min(late_us)}-{max(late_us)} us after its step's stamp")
     assert all(0 <= late < 2 * ride.runner.period_us for late in late_us), (
