@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 
 from bench.cli import main
+from bench.link import open_link
+from bench.mavlink.mav import Mav
 from bench.sim import SimHarness, build_firmware
 from bench.sim.harness import DEBIAN_OPTIBOOT_DIR, OPTIBOOT_HEX
 
@@ -77,3 +79,31 @@ def test_an_older_nano_is_flashed_through_its_bootloader_at_57600(sim_firmware, 
         assert flashed["bootloader"] == "the old Nano bootloader" and flashed["board"]["matches"], flashed
     finally:
         harness.stop()
+
+
+def _reboot(bootloader: Path, firmware: Path, wait_s: float) -> tuple[object, int]:
+    """The firmware's reboot command on a virtual Nano with bootloader: (its next BOOT HEARTBEAT
+    within wait_s or None, the watchdog resets meanwhile)."""
+    harness = SimHarness(firmware, imu=AT_REST, bootloader=bootloader, reset_on_open=True).start()
+    try:
+        with open_link(str(harness.pty_path)) as link:
+            mav = Mav(link)
+            mav.wait_heartbeat()
+            d = mav.dialect
+            mav.send(d.MAVLink_command_long_message(1, 1, d.MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN, 0, 1, 0, 0, 0, 0, 0, 0))
+            again = mav.recv_match(["HEARTBEAT"], wait_s, condition=lambda m: m.system_status == d.MAV_STATE_BOOT)
+            return again, harness.stats()["watchdog_resets"]
+    finally:
+        harness.stop()
+
+
+@pytest.mark.skipif(not OLD_BOOTLOADER.is_file(), reason=f"needs {OLD_BOOTLOADER} (arduino-core-avr)")
+def test_a_reboot_comes_back_through_optiboot_but_loops_in_the_old_bootloader(sim_firmware):
+    again, resets = _reboot(OPTIBOOT_HEX, sim_firmware, 3.0)
+    assert again is not None, f"no BOOT HEARTBEAT within 3 s of the reboot command through optiboot ({resets} resets)"
+    again, resets = _reboot(OLD_BOOTLOADER, sim_firmware, 3.0)
+    print(f"old bootloader: {resets} watchdog resets in 3 s after the reboot command, "
+          f"{'a' if again else 'no'} BOOT HEARTBEAT")
+    # docs/board.md tells users of this: the old bootloader leaves the watchdog running
+    assert again is None and resets > 10, (
+        f"the old bootloader came back from a watchdog reboot ({resets} resets): update docs/board.md")

@@ -149,9 +149,10 @@ def test_the_recording_holds_the_bench_records_and_the_firmware_telemetry_in_emu
     kinds = [r.msg.get_type() for r in records]
     steps = len(ride.runner.steps)
     assert kinds.count("PLANT_TRUTH") == steps, f"{kinds.count('PLANT_TRUTH')} PLANT_TRUTH for {steps} steps"
-    # a gyro and an accelerometer read per step; the ride ends at the last step's gyro read
+    # a gyro and an accelerometer read per step; the ride ends at the first read at or past its
+    # end: the last step's gyro read, or its accelerometer read when the gyro's came just before
     reads = kinds.count("BENCH_SENSOR_READ")
-    assert reads == 2 * steps - 1, f"{reads} reads recorded for {steps} steps"
+    assert reads in (2 * steps - 1, 2 * steps), f"{reads} reads recorded for {steps} steps"
     assert "BENCH_MOTOR_OUTPUT" in kinds, "no motor output recorded"
     assert kinds.count("PARAM_VALUE") == len(ride.summary.params), "the parameters are not all in the recording"
     for kind in ("RAW_IMU", "BALANCE_STATE", "HEARTBEAT"):

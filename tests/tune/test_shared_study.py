@@ -42,7 +42,10 @@ def test_two_processes_share_one_study_without_losing_or_doubling_a_trial(sim_fi
     assert len(references) == 1, f"the paper's reference trial is there {len(references)} times"
     params = [tuple(sorted(t.params.items())) for t in done]
     assert len(set(params)) == len(params), "a candidate was ridden twice"
-    assert all(r["best_cost"] == reports[0]["best_cost"] for r in reports), "the two processes report other bests"
+    # each process reports the study's best as it ends; the other may still finish a better trial after that
+    best, costs = min(t.value for t in done), [r["best_cost"] for r in reports]
+    assert min(costs) == pytest.approx(best) and all(c >= best or c == pytest.approx(best) for c in costs), (
+        f"the processes report the bests {costs}; the study's is {best}")
 
 
 def test_a_server_that_does_not_answer_is_one_line(sim_firmware, tmp_path):
