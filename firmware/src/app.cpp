@@ -346,6 +346,9 @@ void app_setup(void)
 void app_loop(void)
 {
     link_msg_t msg;
+    if (!app.hil_mode) {
+        normal_step_if_due(hal_time_us()); /* first: the wait for the step's time ended here */
+    }
     /* In normal mode a request is taken only once it is whole (the wait for the rest of a frame
      * would hold the step) and only when its immediate replies fit before the step. */
     while ((app.hil_mode ||

@@ -144,14 +144,17 @@ static void idle_for_tick(bool wake_on_frame)
  * reading the clock, so a normal-mode step starts within a few us of its time, not on the
  * first tick after it (which would put steps 9.216 or 10.24 ms apart, outside the 5 % that keeps
  * dt nominal). At most one and a half ticks per step are spent awake; Timer0's compare registers are
- * Arduino's PWM, so no alarm interrupt is used. */
+ * Arduino's PWM, so no alarm interrupt is used. A frame does not end the awake wait: the pass it
+ * would start, slowed several times by the interrupts of a full-duplex burst, could run past the
+ * step's time, and this close to the step it could not be taken anyway (the quiet time of
+ * normal_step_due_soon; at LOOP_MS under 6.144 ms a frame may wait past the step, under 1.5 ms). */
 void link_idle_until_us(uint32_t wake_us, bool wake_on_frame)
 {
     if ((int32_t)(wake_us - hal_time_us()) > IDLE_SLEEP_MAX_US) {
         idle_for_tick(wake_on_frame);
         return;
     }
-    while (!(wake_on_frame && link_frame_waiting()) && (int32_t)(wake_us - hal_time_us()) > 0) {
+    while ((int32_t)(wake_us - hal_time_us()) > 0) {
         hal_busy_wait();
     }
 }

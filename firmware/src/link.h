@@ -71,9 +71,9 @@ bool link_frame_waiting(void);
 void link_done(bool stepped);
 /* Sleep until a received frame waits or the millis tick (1.024 ms) advances. */
 void link_idle(void);
-/* Wait until wake_us (hal_time_us, us) or, with wake_on_frame, until a frame waits: asleep
- * while a tick comes first, awake for the last tick. A frame the caller put off (wake_on_frame
- * false) then does not turn the wait into a spin. */
+/* Wait until wake_us (hal_time_us, us): asleep while a tick comes first, and then, with
+ * wake_on_frame, only until a frame waits; awake for the last tick, which no frame ends. A frame
+ * the caller put off (wake_on_frame false) does not turn the wait into a spin. */
 void link_idle_until_us(uint32_t wake_us, bool wake_on_frame);
 /* simavr's UART takes 11 bits a byte, a real one 10 (8N1): the firmware plans with the slower. */
 #define LINK_BITS_PER_BYTE 11UL

@@ -185,16 +185,20 @@ bool normal_imu_ok(void)
     return normal.imu_error == 0;
 }
 
+void normal_step_if_due(uint32_t now_us)
+{
+    if ((int32_t)(now_us - normal.next_step_us) < 0) return;
+    uint32_t period = period_us();
+    normal.next_step_us += period;
+    if ((int32_t)(now_us - normal.next_step_us) >= 0) {
+        normal.next_step_us = now_us + period; /* fell behind: resynchronise, do not burst */
+    }
+    step(now_us);
+}
+
 void normal_run(uint32_t now_us, uint32_t now_ms)
 {
-    uint32_t period = period_us();
-    if ((int32_t)(now_us - normal.next_step_us) >= 0) {
-        normal.next_step_us += period;
-        if ((int32_t)(now_us - normal.next_step_us) >= 0) {
-            normal.next_step_us = now_us + period; /* fell behind: resynchronise, do not burst */
-        }
-        step(now_us);
-    }
+    normal_step_if_due(now_us);
     if (normal_step_due_soon(hal_time_us())) {
         return;
     }

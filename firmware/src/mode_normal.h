@@ -17,6 +17,8 @@ void normal_start(uint32_t now_ms);
 void normal_enter(void);
 /* A rate changed: BALANCE_STATE and ATTITUDE are due now, RAW_IMU counts its steps afresh. */
 void normal_reschedule(void);
+/* Run the step if it is due at now_us (hal_time_us). */
+void normal_step_if_due(uint32_t now_us);
 /* Run the step if due at now_us (hal_time_us), then the IMU check or the periodic telemetry. */
 void normal_run(uint32_t now_us, uint32_t now_ms);
 /* Read the IMU's setup back before the next telemetry (once a second, with the HEARTBEAT). */

@@ -6,6 +6,7 @@ the step-timing tests run the firmware in simavr in normal mode with the emulate
 """
 from __future__ import annotations
 
+import random
 import re
 import subprocess
 import time
@@ -93,11 +94,12 @@ def _boot_normal(baud: int) -> tuple[SimLink, Mav]:
     return link, mav
 
 
-def _ground_station_session(mav: Mav, seconds: float) -> tuple[list, int]:
+def _ground_station_session(mav: Mav, seconds: float, gap_s=lambda: 0.25) -> tuple[list, int]:
     """Ask for the parameter list and the firmware's identity again and again for `seconds` of
     wall time, as ground stations do on connecting, and set message intervals and data streams
     (BALANCE_STATE and ATTITUDE between 10 and 5 Hz; RAW_IMU stays at every step, which the test
-    times the steps by); every message that came, and the rounds asked."""
+    times the steps by), listening gap_s() seconds between rounds; every message that came, and
+    the rounds asked."""
     d = mav.dialect
     messages: list = []
     asked = 0
@@ -113,7 +115,7 @@ def _ground_station_session(mav: Mav, seconds: float) -> tuple[list, int]:
                                                 interval_us, 0, 0, 0, 0, 0))
         mav.send(d.MAVLink_request_data_stream_message(1, 1, d.MAV_DATA_STREAM_EXTRA1, 1_000_000 // interval_us, 1))
         asked += 1
-        messages.extend(mav.listen(0.25))
+        messages.extend(mav.listen(gap_s()))
     messages.extend(mav.listen(0.5))
     return messages, asked
 
@@ -143,6 +145,33 @@ def test_a_ground_station_fetching_parameters_never_makes_a_step_late(sim_firmwa
     assert taken == asked, f"{baud} baud: {taken} MESSAGE_INTERVAL replies for {asked} SET_MESSAGE_INTERVAL"
     print(f"\n{baud} baud: {len(stamps) - 1} step intervals {dict(intervals)}, {asked} rounds, "
           f"{sum(values.values())} PARAM_VALUE, {versions} AUTOPILOT_VERSION, {taken} MESSAGE_INTERVAL")
+
+
+def _step_lateness_us(messages: list) -> list[int]:
+    """How far each step interval is off the period, from the RAW_IMU stamps (every step's)."""
+    stamps = [m.time_usec for m in messages if m.get_type() == "RAW_IMU"]
+    return [abs(b - a - STEP_US) for a, b in zip(stamps, stamps[1:])]
+
+
+def test_requests_arriving_at_any_phase_of_the_step_never_make_it_late(sim_firmware):
+    """Normal mode at 1,000,000 baud, the same requests as above in rounds at random gaps (0-20
+    ms of wall time; the emulation runs at its own pace, so the rounds land at every phase of
+    the 10 ms step, also the last microseconds before one) for 8 s: the bursts in and the replies
+    out keep both UART interrupts busy, yet every step starts within 1 % of its period."""
+    link, mav = _boot_normal(1_000_000)
+    gaps = random.Random(20261225)
+    with link:
+        mav.listen(0.2)
+        messages, asked = _ground_station_session(mav, 8.0, lambda: gaps.uniform(0.0, 0.02))
+    late_us = _step_lateness_us(messages)
+    kinds = Counter(m.get_type() for m in messages)
+    assert len(late_us) > 300, f"only {len(late_us) + 1} RAW_IMU in 8 s ({kinds})"
+    for kind in ("PARAM_VALUE", "AUTOPILOT_VERSION", "PROTOCOL_VERSION", "MESSAGE_INTERVAL"):
+        assert kinds[kind], f"no {kind} came for {asked} rounds of requests ({kinds})"
+    off = Counter(dt for dt in late_us if dt > STEP_US // 100)
+    assert not off, (f"{asked} rounds: step intervals off the 10 ms period by more than 1 % (us off: count): "
+                     f"{dict(off)} in {len(late_us)}")
+    print(f"\n{asked} rounds, {len(late_us)} step intervals, at most {max(late_us)} us off the period")
 
 
 def test_a_flood_of_frames_at_the_full_line_rate_never_makes_a_step_late(sim_firmware):
