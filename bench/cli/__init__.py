@@ -28,8 +28,9 @@
         the benchmarks (bench.tools.perf).
 
 On a board (a device, not sim) the commands wait out its auto-reset, time the link's round
-trip and refuse a board whose image is not --firmware's (bench.board); --no-identity-check
-runs what is on it. Errors the user can act on are one line on stderr and exit status 2; no traceback.
+trip and refuse a board whose image is not --firmware's (bench.board; boot only reports it,
+view does not ask); --no-identity-check runs what is on it. Errors the user can act on are
+one line on stderr and exit status 2; no traceback.
 """
 from __future__ import annotations
 

@@ -50,6 +50,6 @@ def _print_boot(result: dict) -> None:
 def add_parser(sub) -> None:
     """The `bench boot` subcommand."""
     boot = sub.add_parser("boot", help="wait for the firmware's HEARTBEAT and print it with its parameters")
-    add_target_options(boot)
+    add_target_options(boot, identity_check=False)   # only reports what the board runs
     boot.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     boot.set_defaults(func=cmd_boot)

@@ -47,15 +47,18 @@ def check_outputs(args: argparse.Namespace, record: Path | None) -> None:
         check_output(Path(args.rrd), "--rrd", "ride.rrd")
 
 
-def add_target_options(parser: argparse.ArgumentParser) -> None:
-    """--target, --baud and --firmware."""
+def add_target_options(parser: argparse.ArgumentParser, identity_check: bool = True) -> None:
+    """--target, --baud and --firmware, and --no-identity-check for a command that refuses a
+    board whose image is not --firmware's (identity_check)."""
     parser.add_argument("--target", default="sim",
                         help="sim (the built firmware in simavr), a serial device, or a pyserial URL (default: sim)")
     parser.add_argument("--baud", type=_baud, default=DEFAULT_BAUD, help=f"UART baud rate (default: {DEFAULT_BAUD})")
     parser.add_argument("--firmware", help="AVR ELF to run with --target sim, or the ELF/HEX a board must run "
                                            "(default: build the checkout's firmware)")
-    parser.add_argument("--no-identity-check", action="store_true",
-                        help="on a board: run whatever firmware it has instead of refusing one that is not --firmware")
+    if identity_check:
+        parser.add_argument("--no-identity-check", action="store_true",
+                            help="on a board: run whatever firmware it has instead of refusing one that is not "
+                                 "--firmware")
 
 
 def board_check(args: argparse.Namespace) -> str:

@@ -74,7 +74,7 @@ def cmd_view(args: argparse.Namespace) -> int:
 def add_parser(sub) -> None:
     """The `bench view` subcommand."""
     view = sub.add_parser("view", help="live telemetry into rerun, every frame recorded to a tlog")
-    add_target_options(view)
+    add_target_options(view, identity_check=False)   # watches whatever the board runs
     view.add_argument("--record", help="tlog to write (default: rides/view-DATE-TIME.tlog)")
     view.add_argument("--duration", type=_duration, help="stop after this many seconds (default: at Ctrl-C)")
     add_viewer_options(view)

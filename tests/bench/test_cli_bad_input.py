@@ -135,3 +135,9 @@ def test_a_baud_the_firmware_cannot_run_at(capsys, command, baud):
 ])
 def test_into_options_without_into(capsys, tmp_path, argv, names):
     _refused(capsys, ["replay", str(tmp_path / "x.tlog"), *argv], names)
+
+
+@pytest.mark.parametrize("command", ["boot", "view"])
+def test_no_identity_check_where_there_is_none(capsys, command):
+    """boot only reports what a board runs and view watches it: neither refuses an image."""
+    _refused(capsys, [command, "--target", "/dev/ttyUSB9", "--no-identity-check"], "--no-identity-check")
