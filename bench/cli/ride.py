@@ -5,6 +5,7 @@ import argparse
 import contextlib
 import dataclasses
 import json
+import sys
 from pathlib import Path
 
 from bench.cli.common import (
@@ -22,6 +23,7 @@ from bench.hil.ride import INJECTION_POINTS, RideSpec, run_ride
 from bench.hil.runner import WARMUP_S
 from bench.hil.scenario import load_scenario
 from bench.link.faults import LinkFaults
+from bench.link.serial import F_CPU_HZ
 
 
 def _parse_fault(text: str) -> tuple[str, str]:
@@ -68,6 +70,7 @@ def cmd_ride(args: argparse.Namespace) -> int:
         print(json.dumps(dataclasses.asdict(summary)))
     else:
         _print_ride(summary, args)
+    _warn_step_load(summary)
     if view is not None:
         view.viewer.serve_until_interrupted()
     return 0
@@ -106,9 +109,20 @@ def _print_ride(s, args: argparse.Namespace) -> None:
     print(f"  pitch error std: estimate {_fmt(s.est_std_deg, ' deg', 3)}, accelerometer "
           f"{_fmt(s.accel_std_deg, ' deg', 3)}{_cut(s)}, bound at rest {_fmt(s.est_bound_deg, ' deg', 3)}")
     if s.max_step_cycles is not None:
-        print(f"  worst firmware step {s.max_step_cycles} cycles")
+        loop_ms = s.params.get("LOOP_MS", 10)
+        print(f"  worst firmware step {s.max_step_cycles} cycles, {s.max_step_cycles / F_CPU_HZ * 1e3:.2f} ms: "
+              f"{100 * s.step_load:.0f} % of the {loop_ms:g} ms period")
     _print_link(s.link or {})
     print(f"  recording: {s.record}")
+
+
+def _warn_step_load(s) -> None:
+    """Say so when the firmware's step is longer than its period: lockstep waits, the robot cannot."""
+    if s.step_load is not None and s.step_load > 1.0:
+        loop_ms = s.params.get("LOOP_MS", 10)
+        print(f"bench: warning: the firmware's worst step takes {s.max_step_cycles / F_CPU_HZ * 1e3:.2f} ms, longer "
+              f"than LOOP_MS ({loop_ms:g} ms): this ride waited for it, but on the robot normal mode would fall "
+              f"behind; raise LOOP_MS, or lower ENKF_N or choose a lighter FILTER", file=sys.stderr)
 
 
 def _print_link(link: dict) -> None:

@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bench.errors import BenchError
+from bench.link.serial import F_CPU_HZ
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogWriter
 from plant import PlantSolverError
@@ -407,6 +408,7 @@ class RideSummary:
     final_x_m: float
     max_abs_speed_m_s: float
     link: dict | None = None    # resends, bad frames, injected faults, failsafes (LockstepRunner.link_report)
+    step_load: float | None = None  # the worst step's cycles over LOOP_MS's: above 1 the robot could not keep it
 
 
 def _rms_deg(values: list[float], reference: list[float]) -> float | None:
@@ -439,6 +441,15 @@ def after_warmup(log: StepLog) -> list[int]:
     return [i for i, t in enumerate(log.time_s) if t >= WARMUP_S] or list(range(len(log.time_s)))
 
 
+def step_load(max_step_cycles: int | None, loop_ms: float) -> float | None:
+    """The worst step's busy cycles as a fraction of the cycles in one LOOP_MS period (None unmeasured).
+    A lockstep ride waits for any step, however long; on the robot, normal mode must finish each step
+    (its cycles are about the same) within the period."""
+    if max_step_cycles is None or not loop_ms > 0:
+        return None
+    return max_step_cycles / (loop_ms * 1e-3 * F_CPU_HZ)
+
+
 def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[str, float],
               max_step_cycles: int | None, record: Path | None, link: dict | None = None,
               bound_deg: float | None = None) -> RideSummary:
@@ -469,4 +480,5 @@ def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[
         final_x_m=log.x_m[-1] if log.x_m else 0.0,
         max_abs_speed_m_s=max((abs(v) for v in log.velocity_m_s), default=0.0),
         link=link,
+        step_load=step_load(max_step_cycles, params.get("LOOP_MS", 10)),
     )

@@ -17,6 +17,7 @@ from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader
 from bench.sim import SimHarness, SimLink
 from bench.testing.core_lib import PARAM_COUNT
+from bench.testing.sim import boot
 
 REPO = Path(__file__).resolve().parents[2]
 BENCH = [sys.executable, "-m", "bench.cli"]
@@ -162,12 +163,38 @@ def test_bench_ride_json_is_one_object_with_the_summary(firmware, tmp_path):
     summary = json.loads(proc.stdout)
     for key in ("balanced", "fell_at_s", "max_abs_pitch_deg", "settle_time_s", "est_rms_deg", "accel_rms_deg",
                 "est_std_deg", "accel_std_deg", "est_bound_deg",
-                "steps", "sim_time_s", "wall_time_s", "realtime_factor", "max_step_cycles", "filter", "params",
-                "record"):
+                "steps", "sim_time_s", "wall_time_s", "realtime_factor", "max_step_cycles", "step_load", "filter",
+                "params", "record"):
         assert key in summary, f"bench ride --json lacks {key}"
     assert summary["steps"] == 200 and summary["record"] == str(record), f"summary: {summary}"
     assert summary["max_step_cycles"] > 0, "no cycle count from simavr"
     assert summary["params"]["PID_P"] == pytest.approx(1790.005), "echoed parameters missing"
+
+
+@pytest.mark.sim
+def test_a_step_longer_than_loop_ms_is_said_and_does_fall_behind_in_normal_mode(firmware, tmp_path):
+    """Lockstep waits for a step however long it takes; the robot cannot. The EnKF at LOOP_MS = 3
+    rides in lockstep, and the ride says the step is longer than the period; the same firmware
+    in normal mode, on its own clock with the IMU on I2C, indeed steps slower than every 3 ms."""
+    slow = ("--set", "FILTER=2", "--set", "ENKF_N=16", "--set", "LOOP_MS=3")
+    proc = _bench("ride", "--json", "--duration", "0.3", *slow, "--firmware", str(firmware),
+                  "--record", str(tmp_path / "slow.tlog"))
+    assert proc.returncode == 0, f"bench ride failed: {proc.stderr}"
+    summary = json.loads(proc.stdout)
+    assert summary["step_load"] > 1.0, f"step_load {summary['step_load']} for a step of {summary['max_step_cycles']}"
+    assert "longer than LOOP_MS (3 ms)" in proc.stderr, f"the ride did not say so: {proc.stderr!r}"
+    link, mav, _ = boot(firmware, imu=(0, 0, 256, 0, 0, 0), free_run=True)
+    with link:
+        for name, value in (("FILTER", 2), ("ENKF_N", 16), ("LOOP_MS", 3)):
+            mav.set_param(name, value)
+        mav.listen(0.1)
+        stamps = [m.time_usec for m in mav.listen(0.5) if m.get_type() == "RAW_IMU"]
+    intervals = sorted(b - a for a, b in zip(stamps, stamps[1:]))
+    assert len(intervals) > 20, f"only {len(stamps)} RAW_IMU in normal mode"
+    median_us = intervals[len(intervals) // 2]
+    step_us = summary["max_step_cycles"] / 16
+    assert median_us > 3000 * 1.1, f"normal mode kept its 3 ms period ({median_us} us) with a {step_us:.0f} us step"
+    print(f"\nstep_load {summary['step_load']:.2f}; normal mode's median interval {median_us} us for LOOP_MS 3")
 
 
 @pytest.mark.parametrize("args,expected", [
