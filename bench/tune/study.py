@@ -166,14 +166,23 @@ def open_storage(plan: Plan):
         except ImportError as error:
             raise TuneError(f"--storage {url}: its database driver is missing ({error}); for PostgreSQL "
                             f"pip install psycopg2-binary") from error
-        except (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError) as error:
-            # processes that start together race to create the schema: the loser finds it made
+        except (sqlalchemy.exc.SQLAlchemyError, ValueError) as error:
+            if not _schema_race(error):
+                raise TuneError(f"cannot open the study storage {url}: {_first_line(error)}") from error
             if attempt == OPEN_ATTEMPTS - 1:
                 raise TuneError(f"cannot create the study tables in {url}: {_first_line(error)}") from error
             time.sleep(RACE_WAIT_S)
-        except (sqlalchemy.exc.SQLAlchemyError, ValueError) as error:
-            raise TuneError(f"cannot open the study storage {url}: {_first_line(error)}") from error
     raise AssertionError("unreachable")
+
+
+def _schema_race(error: Exception) -> bool:
+    """True for the errors of processes that start together and race to create the schema (the loser
+    then finds it made): a duplicate row or table on PostgreSQL, "table ... already exists" on SQLite."""
+    import sqlalchemy.exc
+
+    if isinstance(error, (sqlalchemy.exc.IntegrityError, sqlalchemy.exc.ProgrammingError)):
+        return True
+    return isinstance(error, sqlalchemy.exc.OperationalError) and "already exists" in str(error)
 
 
 def _retry():

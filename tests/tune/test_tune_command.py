@@ -28,9 +28,14 @@ def trials_of(storage: str, study: str):
     return optuna.load_study(study_name=study, storage=storage).get_trials(deepcopy=False)
 
 
-def wait_for(condition, timeout_s: float, what: str):
+def wait_for(condition, timeout_s: float, what: str, proc: subprocess.Popen | None = None):
+    """condition()'s first true value within timeout_s; fails at once, with its stderr, if the bench
+    tune process proc ends first."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
+        if proc is not None and proc.poll() is not None:
+            _, err = proc.communicate()
+            raise AssertionError(f"bench tune ended (exit {proc.returncode}) before {what}:\n{err[-3000:]}")
         value = condition()
         if value:
             return value
@@ -39,12 +44,14 @@ def wait_for(condition, timeout_s: float, what: str):
 
 
 def study_trials(tmp_path: Path, study: str):
-    """The trials of `study` in tmp_path's default storage, [] until it exists."""
+    """The trials of `study` in tmp_path's default storage, [] until it exists. Read only: a reader
+    that created the tables too would race the bench tune process creating them."""
     path = tmp_path / "tune" / f"{study}.sqlite3"
     if not path.exists():
         return []
     try:
-        return trials_of(f"sqlite:///{path}", study)
+        storage = optuna.storages.RDBStorage(f"sqlite:///{path}", skip_table_creation=True)
+        return optuna.load_study(study_name=study, storage=storage).get_trials(deepcopy=False)
     except (KeyError, sqlalchemy.exc.SQLAlchemyError):   # not created yet, or its tables being created
         return []
 
@@ -109,7 +116,7 @@ def test_ctrl_c_keeps_the_study_and_the_same_command_finishes_it(sim_firmware, t
             "--study", "stopped", "--no-plots")
     proc = start_tune(tmp_path, sim_firmware, *args)
     wait_for(lambda: any(t.state == optuna.trial.TrialState.RUNNING for t in study_trials(tmp_path, "stopped")),
-             60.0, "a trial running")
+             60.0, "a trial running", proc)
     proc.send_signal(signal.SIGINT)
     _, interrupted_err = proc.communicate(timeout=60)
     err = interrupted_err
@@ -142,7 +149,7 @@ def test_the_trial_of_a_killed_worker_is_ridden_again(sim_firmware, tmp_path):
                       "--study", "killed", "--no-plots", "--json")
     try:
         workers = wait_for(lambda: len(spawned_workers(proc.pid)) == 2 and spawned_workers(proc.pid), 60.0,
-                           "two workers")
+                           "two workers", proc)
 
         def running_on_a_worker():
             for trial in study_trials(tmp_path, "killed"):
@@ -151,7 +158,7 @@ def test_the_trial_of_a_killed_worker_is_ridden_again(sim_firmware, tmp_path):
                     return trial.number, pid
             return None
 
-        number, victim = wait_for(running_on_a_worker, 60.0, "a trial running on a worker")
+        number, victim = wait_for(running_on_a_worker, 60.0, "a trial running on a worker", proc)
         os.kill(victim, signal.SIGKILL)
         out, err = proc.communicate(timeout=TIMEOUT_S)
     finally:
