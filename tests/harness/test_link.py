@@ -117,10 +117,15 @@ def burst_cycles(harness, port, length: int) -> int:
 
 
 def assert_cycles_per_byte(start_harness, firmware, want_cycles_per_byte: int) -> None:
-    """The difference of two bursts gives simavr's cycles per byte (the first byte's latency cancels)."""
+    """The difference of two bursts gives simavr's cycles per byte (the first byte's latency cancels).
+    A Timer0 interrupt that comes between a burst's start mark and its first byte, or holds off the
+    UDRE interrupt that writes the end mark, adds its 29-60 cycles to that burst (about one in 140
+    bursts: the arrival of the command, in wall time, sets the phase); it only ever adds, so the fewest
+    cycles of three bursts of each length are the UART's own."""
     harness = start_harness(firmware)
     port = harness.open_and_boot()
-    short, long = burst_cycles(harness, port, 200), burst_cycles(harness, port, 1200)
+    short = min(burst_cycles(harness, port, 200) for _ in range(3))
+    long = min(burst_cycles(harness, port, 1200) for _ in range(3))
     extra_cycles = (long - short) - 1000 * want_cycles_per_byte
     assert abs(extra_cycles) <= 8, (  # a few cycles of ISR latency jitter, never a whole bit (16 cycles)
         f"{(long - short) / 1000} cycles per byte, expected {want_cycles_per_byte}")
