@@ -52,7 +52,8 @@ def study_trials(tmp_path: Path, study: str):
     try:
         storage = optuna.storages.RDBStorage(f"sqlite:///{path}", skip_table_creation=True)
         return optuna.load_study(study_name=study, storage=storage).get_trials(deepcopy=False)
-    except (KeyError, sqlalchemy.exc.SQLAlchemyError):   # not created yet, or its tables being created
+    except (KeyError, sqlalchemy.exc.SQLAlchemyError, optuna.exceptions.StorageInternalError):
+        return []   # not created yet, or its tables being created
         return []
 
 
