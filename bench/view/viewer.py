@@ -120,9 +120,9 @@ class Viewer:
         """With --serve: keep the web viewer up until Ctrl-C (or SIGTERM)."""
         if self.output.mode != "serve":
             return
-        print(f"bench: serving the web viewer at {self.url} until Ctrl-C", file=sys.stderr, flush=True)
         previous = signal.signal(signal.SIGTERM, _interrupt)
-        try:
+        try:    # from the line on, Ctrl-C is the way to stop serving, not an interruption
+            print(f"bench: serving the web viewer at {self.url} until Ctrl-C", file=sys.stderr, flush=True)
             while True:
                 time.sleep(3600)
         except KeyboardInterrupt:
