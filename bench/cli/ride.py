@@ -109,19 +109,26 @@ def _print_ride(s, args: argparse.Namespace) -> None:
     print(f"  pitch error std: estimate {_fmt(s.est_std_deg, ' deg', 3)}, accelerometer "
           f"{_fmt(s.accel_std_deg, ' deg', 3)}{_cut(s)}, bound at rest {_fmt(s.est_bound_deg, ' deg', 3)}")
     if s.max_step_cycles is not None:
-        loop_ms = s.params.get("LOOP_MS", 10)
-        print(f"  worst firmware step {s.max_step_cycles} cycles, {s.max_step_cycles / F_CPU_HZ * 1e3:.2f} ms: "
-              f"{100 * s.step_load:.0f} % of the {loop_ms:g} ms period")
+        print(f"  worst firmware step {s.max_step_cycles} cycles, {_step_ms(s):.2f} ms: "
+              f"{100 * s.step_load:.0f} % of the {_loop_ms(s):g} ms period")
     _print_link(s.link or {})
     print(f"  recording: {s.record}")
+
+
+def _step_ms(s) -> float:
+    """The worst firmware step in ms of the Nano's clock."""
+    return s.max_step_cycles / F_CPU_HZ * 1e3
+
+
+def _loop_ms(s) -> float:
+    return s.params.get("LOOP_MS", 10)
 
 
 def _warn_step_load(s) -> None:
     """Say so when the firmware's step is longer than its period: lockstep waits, the robot cannot."""
     if s.step_load is not None and s.step_load > 1.0:
-        loop_ms = s.params.get("LOOP_MS", 10)
-        print(f"bench: warning: the firmware's worst step takes {s.max_step_cycles / F_CPU_HZ * 1e3:.2f} ms, longer "
-              f"than LOOP_MS ({loop_ms:g} ms): this ride waited for it, but on the robot normal mode would fall "
+        print(f"bench: warning: the firmware's worst step takes {_step_ms(s):.2f} ms, longer than LOOP_MS "
+              f"({_loop_ms(s):g} ms): this ride waited for it, but on the robot normal mode would fall "
               f"behind; raise LOOP_MS, or lower ENKF_N or choose a lighter FILTER", file=sys.stderr)
 
 

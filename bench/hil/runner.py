@@ -458,7 +458,8 @@ def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[
     truth = [log.pitch_rad[i] for i in after]
     estimate = [log.estimate_rad[i] for i in after]
     accel = [log.accel_angle_rad[i] for i in after]
-    sim_time = (log.time_s[-1] + params.get("LOOP_MS", 10) / 1000) if log.time_s else 0.0
+    loop_ms = params.get("LOOP_MS", 10)
+    sim_time = (log.time_s[-1] + loop_ms / 1000) if log.time_s else 0.0
     return RideSummary(
         balanced=balanced,
         fell_at_s=None if balanced else (log.time_s[-1] if log.time_s else 0.0),
@@ -480,5 +481,5 @@ def summarize(log: StepLog, *, balanced: bool, wall_time_s: float, params: dict[
         final_x_m=log.x_m[-1] if log.x_m else 0.0,
         max_abs_speed_m_s=max((abs(v) for v in log.velocity_m_s), default=0.0),
         link=link,
-        step_load=step_load(max_step_cycles, params.get("LOOP_MS", 10)),
+        step_load=step_load(max_step_cycles, loop_ms),
     )

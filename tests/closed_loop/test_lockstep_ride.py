@@ -13,6 +13,7 @@ import pytest
 from pymavlink import mavutil
 
 from bench.hil.runner import LockstepRunner, RideError
+from bench.link.serial import F_CPU_HZ
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader
 from bench.sim import SimHarness, SimLink
@@ -192,7 +193,7 @@ def test_a_step_longer_than_loop_ms_is_said_and_does_fall_behind_in_normal_mode(
     intervals = sorted(b - a for a, b in zip(stamps, stamps[1:]))
     assert len(intervals) > 20, f"only {len(stamps)} RAW_IMU in normal mode"
     median_us = intervals[len(intervals) // 2]
-    step_us = summary["max_step_cycles"] / 16
+    step_us = summary["max_step_cycles"] / F_CPU_HZ * 1e6
     assert median_us > 3000 * 1.1, f"normal mode kept its 3 ms period ({median_us} us) with a {step_us:.0f} us step"
     print(f"\nstep_load {summary['step_load']:.2f}; normal mode's median interval {median_us} us for LOOP_MS 3")
 

@@ -24,7 +24,7 @@ def report(proc: subprocess.CompletedProcess) -> dict:
     return json.loads(proc.stdout)
 
 
-def trials_of(storage: str, study: str):
+def trials_of(storage, study: str):   # a URL or an optuna storage
     return optuna.load_study(study_name=study, storage=storage).get_trials(deepcopy=False)
 
 
@@ -50,11 +50,9 @@ def study_trials(tmp_path: Path, study: str):
     if not path.exists():
         return []
     try:
-        storage = optuna.storages.RDBStorage(f"sqlite:///{path}", skip_table_creation=True)
-        return optuna.load_study(study_name=study, storage=storage).get_trials(deepcopy=False)
+        return trials_of(optuna.storages.RDBStorage(f"sqlite:///{path}", skip_table_creation=True), study)
     except (KeyError, sqlalchemy.exc.SQLAlchemyError, optuna.exceptions.StorageInternalError):
         return []   # not created yet, or its tables being created
-        return []
 
 
 def test_a_study_runs_reports_and_resumes(sim_firmware, tmp_path):
