@@ -7,7 +7,8 @@ import json
 from bench.cli.options import baud as _baud, duration as _duration
 from bench.cli.progress import close, progress_bar
 from bench.link import DEFAULT_BAUD
-from bench.tools.perf import CPU_HZ, run
+from bench.link.serial import F_CPU_HZ
+from bench.tools.perf import run
 
 
 def print_report(out: dict) -> None:
@@ -41,7 +42,7 @@ def print_report(out: dict) -> None:
               f"us, emulation CPU {split['emulation_cpu']:.0f} us")
     for name, c in out.get("cycles", {}).items():
         print(f"  cycles {name:<12} median {c['median_cycles']:6d}  worst {c['worst_cycles']:6d} "
-              f"({100 * c['worst_cycles'] / (CPU_HZ // 100):4.1f} % of 10 ms)  stack free {c['stack_free_bytes']} B")
+              f"({100 * c['worst_cycles'] / (F_CPU_HZ // 100):4.1f} % of 10 ms)  stack free {c['stack_free_bytes']} B")
     for name, b in out.get("builds", {}).items():
         print(f"  build {name}: flash {b['flash']} B, static RAM {b['static_ram']} B")
     if "replay" in out:

@@ -29,14 +29,14 @@ from pathlib import Path
 
 from bench.errors import HarnessError
 from bench.hil.runner import TRUTH_COMPONENT_ID, RideError, StepLog, truth_message
+from bench.link.serial import F_CPU_HZ
 from bench.mavlink.frames import decode_frame
 from bench.mavlink.mav import FIRMWARE_SYSTEM_ID, Mav
 from bench.mavlink.tlog import TlogWriter
 from bench.sim import SimHarness, SimLink
 from bench.sim.sensors import GYRO, MotorChange, SampleRequest, SensorChannel
 
-CYCLES_PER_S = 16e6       # the Nano's clock
-CYCLES_PER_US = 16
+CYCLES_PER_US = F_CPU_HZ // 1_000_000
 # A read gets the plant's state at the nearest multiple of this from the first read: the chips'
 # output instants, as at the HIL level, where a sample is the state at its instant (the gyro's
 # internal rate is 1 kHz; the step's reads jitter by microseconds around their schedule).
@@ -47,7 +47,7 @@ READ_QUANTUM_S = 1e-3
 # On a 5 s upright ride (seed 1) 5 us fails to converge, and 50, 100, 200 and 500 us give the
 # same pitch, within 0.047 deg (0.0064 on average) of 25 us.
 MIN_PIECE_S = 100e-6
-MIN_PIECE_CYCLES = round(MIN_PIECE_S * CYCLES_PER_S)
+MIN_PIECE_CYCLES = round(MIN_PIECE_S * F_CPU_HZ)
 AT_REST = (0, 0, 256, 0, 0, 0)   # the emulated chips' reading until the plant's first answer
 JOIN_TIMEOUT_S = 600.0
 DRAIN_QUIET_S = 0.05
@@ -220,7 +220,7 @@ class PlantOnEvents:
     def _step_to(self, cycle: int) -> None:
         """Step the plant to `cycle` with the PWM in force, unless that is less than MIN_PIECE_S ahead."""
         if cycle - self._plant_cycle >= MIN_PIECE_CYCLES:
-            self.model.step(*self._pwm, (cycle - self._plant_cycle) / CYCLES_PER_S)
+            self.model.step(*self._pwm, (cycle - self._plant_cycle) / F_CPU_HZ)
             self._plant_cycle = cycle
 
     def _on_motor(self, change: MotorChange) -> None:
@@ -237,7 +237,7 @@ class PlantOnEvents:
         """The sample for one read (the plant's at that instant); a replay answers otherwise."""
         if self._origin is None:
             self._origin = self._plant_cycle = request.cycle
-        quantum = READ_QUANTUM_S * CYCLES_PER_S
+        quantum = READ_QUANTUM_S * F_CPU_HZ
         self._step_to(self._origin + round(round((request.cycle - self._origin) / quantum) * quantum))
         return self.model.sample()
 
@@ -245,7 +245,7 @@ class PlantOnEvents:
         """Answer one read; False once the ride's time is over or the robot has fallen."""
         sample = self.answer(request)
         self.channel.answer(sample.accel, sample.gyro)
-        time_s = (request.cycle - self._origin) / CYCLES_PER_S
+        time_s = (request.cycle - self._origin) / F_CPU_HZ
         time_us, truth = self._ride_us(request.cycle), None
         if request.chip == GYRO:
             truth = self.model.truth()

@@ -45,7 +45,6 @@ from bench.sim import SimHarness, SimLink, build_firmware
 from bench.target import open_target
 from bench.tools.elf import build_sizes, symbol_address
 
-CPU_HZ = 16_000_000
 SIMAVR_BITS_PER_BYTE = 11   # simavr's UART times 8N1 as 11 bits a byte; a real one takes 10
 LINK_BUDGET = 0.60          # of the baud rate's capacity, in either direction
 CYCLE_STEPS = 200

@@ -8,12 +8,11 @@ import pytest
 
 from bench.hil.ride import RideSpec, run_ride
 from bench.hil.runner import LockstepRunner, RideError
+from bench.link.serial import F_CPU_HZ
 from bench.mavlink.mav import Mav
 from bench.mavlink.tlog import TlogReader
 from bench.sim import SimHarness, SimLink
 from bench.testing.ptypair import SerialFront
-
-CPU_HZ = 16_000_000
 
 
 def test_tilt_beyond_the_limit_stops_the_motors_in_the_loop(hil):
@@ -55,9 +54,9 @@ def _first_output_after_silence_ms(harness: SimHarness, since_cycle: int, timeou
     while time.monotonic() < deadline:
         now = harness.stats()
         if now["bytes_to_host"] != quiet["bytes_to_host"]:
-            return tuple((s["cycles"] - since_cycle) / CPU_HZ * 1e3 for s in (quiet, now))
+            return tuple((s["cycles"] - since_cycle) / F_CPU_HZ * 1e3 for s in (quiet, now))
         quiet = now
-        if (now["cycles"] - since_cycle) / CPU_HZ * 1e3 < timeout_ms - 20:
+        if (now["cycles"] - since_cycle) / F_CPU_HZ * 1e3 < timeout_ms - 20:
             time.sleep(0.01)           # far from the timeout: no need to poll fast
     raise AssertionError(f"the firmware sent nothing within 5 s of silence (HIL timeout {timeout_ms:g} ms)")
 

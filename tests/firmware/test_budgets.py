@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import pytest
 
+from bench.link.serial import F_CPU_HZ
 from bench.tools.elf import build_sizes, symbol_address
 from bench.tools.perf import hil_step_stats
 
-CPU_HZ = 16_000_000
-PERIOD_CYCLES = CPU_HZ // 100          # the 10 ms control period
+PERIOD_CYCLES = F_CPU_HZ // 100          # the 10 ms control period
 SEED_KF_BUDGET = 28_000                # 17.5 % of the period: filter, PID, speed hold, link, telemetry
 ENKF16_BUDGET = 64_000                 # 40 % of the period
 FLASH_BUDGET = 30 * 1024 - 512         # of the 30 KB the old Nano bootloader leaves (optiboot: 31.5 KB): 512 B to spare

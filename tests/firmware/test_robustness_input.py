@@ -17,11 +17,11 @@ from collections import Counter
 
 import pytest
 
+from bench.link.serial import F_CPU_HZ
 from bench.mavlink.mav import Mav
 from bench.sim import SimHarness, SimLink
 from bench.testing.core_lib import PARAMS_VERSION
 
-CPU_HZ = 16_000_000
 BYTE_CYCLES = 176                 # simavr's byte time at 1,000,000 baud (11 bits of 16 cycles)
 MAX_PAYLOAD = 64                  # the firmware's MAVLINK_MAX_PAYLOAD_LEN
 STEP_US = 10_000
@@ -227,8 +227,8 @@ def _normal_mode_run(mav: Mav, garbage: Garbage, model: FramerModel, pieces: int
     _marker(mav, model, others)
     after = harness.stats()
     print(f"\nnormal mode: {garbage.summary()}; flood of {len(flood):,} bytes in "
-          f"{(after['cycles'] - flood_start['cycles']) / CPU_HZ * 1e3:.0f} ms emulated "
-          f"(line time {len(flood) * BYTE_CYCLES / CPU_HZ * 1e3:.0f} ms)")
+          f"{(after['cycles'] - flood_start['cycles']) / F_CPU_HZ * 1e3:.0f} ms emulated "
+          f"(line time {len(flood) * BYTE_CYCLES / F_CPU_HZ * 1e3:.0f} ms)")
     return others, before, after
 
 
@@ -239,7 +239,7 @@ def test_garbage_in_normal_mode_moves_nothing_and_keeps_the_heartbeat(sim_firmwa
         others, before, after = _normal_mode_run(mav, Garbage(mav, SEED), FramerModel(d), 3000)
     kinds = Counter(m.get_type() for m in others)
     assert set(kinds) == {"HEARTBEAT"}, f"the firmware answered garbage: {dict(kinds)}"
-    emulated_s = (after["cycles"] - before["cycles"]) / CPU_HZ
+    emulated_s = (after["cycles"] - before["cycles"]) / F_CPU_HZ
     print(f"normal mode: {kinds['HEARTBEAT']} HEARTBEATs in {emulated_s:.2f} s emulated")
     assert abs(kinds["HEARTBEAT"] - emulated_s) <= 1.0, (
         f"{kinds['HEARTBEAT']} HEARTBEATs in {emulated_s:.2f} s of firmware time: not 1 Hz under garbage")
